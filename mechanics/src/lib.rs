@@ -1,0 +1,10 @@
+//! Pushing physics and geometry for controllers, planners and scenario checks: planar
+//! geometry, object outlines, differential-drive kinematics and the single-integrator →
+//! unicycle feedback linearization. Pure math: no I/O, no transport.
+
+pub mod geometry;
+pub mod kinematics;
+pub mod shapes;
+
+/// A point or vector in the plane.
+pub type P2 = [f64; 2];

@@ -1,0 +1,256 @@
+//! JSON codec. Decoding rejects malformed input and non-finite numbers with a reason;
+//! [`RejectCounter`] counts and logs rejections so no bad message panics a process.
+
+use crate::messages::*;
+use crate::summary::RunSummary;
+use serde::{de::DeserializeOwned, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Why a payload was rejected.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DecodeError {
+    #[error("malformed JSON: {0}")]
+    Malformed(String),
+    #[error("invalid field: {0}")]
+    Invalid(String),
+}
+
+/// Semantic checks beyond the JSON shape: every number finite, ranges sane.
+pub trait Validate {
+    fn validate(&self) -> Result<(), String>;
+}
+
+/// Encodes a message as JSON bytes.
+pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+    // Serialising plain structs of numbers and strings cannot fail.
+    serde_json::to_vec(msg).expect("message types serialise infallibly")
+}
+
+/// Decodes and validates a message.
+pub fn decode<T: DeserializeOwned + Validate>(bytes: &[u8]) -> Result<T, DecodeError> {
+    let msg: T = serde_json::from_slice(bytes).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    msg.validate().map_err(DecodeError::Invalid)?;
+    Ok(msg)
+}
+
+/// Counts rejected messages; shared between a role's subscribers.
+#[derive(Debug, Default)]
+pub struct RejectCounter {
+    count: AtomicU64,
+}
+
+impl RejectCounter {
+    /// Decodes `bytes`; on failure logs the key and reason, counts it and returns `None`.
+    pub fn decode<T: DeserializeOwned + Validate>(&self, key: &str, bytes: &[u8]) -> Option<T> {
+        match decode(bytes) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                let n = self.count.fetch_add(1, Ordering::Relaxed) + 1;
+                tracing::warn!(key, reason = %e, rejected_total = n, "rejected message");
+                None
+            }
+        }
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count.load(Ordering::Relaxed)
+    }
+}
+
+pub(crate) fn finite(field: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{field} is not finite ({v})"))
+    }
+}
+
+fn pose(field: &str, p: &Pose2) -> Result<(), String> {
+    finite(&format!("{field}.x"), p.x)?;
+    finite(&format!("{field}.y"), p.y)?;
+    finite(&format!("{field}.theta"), p.theta)
+}
+
+fn twist(field: &str, t: &Twist2) -> Result<(), String> {
+    finite(&format!("{field}.vx"), t.vx)?;
+    finite(&format!("{field}.vy"), t.vy)?;
+    finite(&format!("{field}.omega"), t.omega)
+}
+
+fn time(t: f64) -> Result<(), String> {
+    finite("time_s", t)?;
+    if t < 0.0 {
+        return Err(format!("time_s is negative ({t})"));
+    }
+    Ok(())
+}
+
+impl Validate for WorldFrame {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        for (i, r) in self.robots.iter().enumerate() {
+            pose(&format!("robots[{i}].pose"), &r.pose)?;
+            twist(&format!("robots[{i}].twist"), &r.twist)?;
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            pose(&format!("objects[{i}].pose"), &o.pose)?;
+            twist(&format!("objects[{i}].twist"), &o.twist)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for WheelCommand {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        finite("left_rad_s", self.left_rad_s)?;
+        finite("right_rad_s", self.right_rad_s)
+    }
+}
+
+impl Validate for Task {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        if let TaskKind::Goto {
+            goals,
+            tolerance_m,
+            heading_tolerance_rad,
+        } = &self.kind
+        {
+            finite("tolerance_m", *tolerance_m)?;
+            finite("heading_tolerance_rad", *heading_tolerance_rad)?;
+            if *tolerance_m <= 0.0 {
+                return Err("tolerance_m must be positive".into());
+            }
+            for (i, g) in goals.iter().enumerate() {
+                finite(&format!("goals[{i}].x"), g.x)?;
+                finite(&format!("goals[{i}].y"), g.y)?;
+                if let Some(t) = g.theta {
+                    finite(&format!("goals[{i}].theta"), t)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Validate for Targets {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        if self.active > self.targets.len() {
+            return Err(format!("active {} > {} targets", self.active, self.targets.len()));
+        }
+        for (i, t) in self.targets.iter().enumerate() {
+            pose(&format!("targets[{i}].pose"), &t.pose)?;
+            finite(&format!("targets[{i}].tolerance_m"), t.tolerance_m)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for AgentStatus {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        if let Some(d) = self.goal_distance_m {
+            finite("goal_distance_m", d)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for RunSummary {
+    fn validate(&self) -> Result<(), String> {
+        finite("sim_time_s", self.sim_time_s)?;
+        for (i, t) in self.targets.iter().enumerate() {
+            if let Some(s) = t.reached_at_s {
+                finite(&format!("targets[{i}].reached_at_s"), s)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Validate for serde_json::Value {
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame() -> WorldFrame {
+        WorldFrame {
+            seq: 3,
+            time_s: 0.15,
+            robots: vec![RobotState {
+                id: 0,
+                pose: Pose2::new(0.1, -0.2, 0.3),
+                twist: Twist2 { vx: 0.01, vy: 0.0, omega: -0.5 },
+            }],
+            objects: vec![ObjectState {
+                id: 0,
+                pose: Pose2::new(1.0 / 3.0, std::f64::consts::PI, -1e-17),
+                twist: Twist2::default(),
+            }],
+        }
+    }
+
+    #[test]
+    fn frame_round_trips_bit_exact() {
+        let f = frame();
+        let bytes = encode(&f);
+        let back: WorldFrame = decode(&bytes).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(back.objects[0].pose.x.to_bits(), (1.0f64 / 3.0).to_bits());
+        assert_eq!(encode(&back), bytes, "re-encoding gives the same bytes");
+    }
+
+    #[test]
+    fn command_and_task_round_trip() {
+        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.28 };
+        assert_eq!(decode::<WheelCommand>(&encode(&c)).unwrap(), c);
+        let t = Task {
+            seq: 1,
+            time_s: 0.05,
+            kind: TaskKind::Goto {
+                goals: vec![RobotGoal { robot: 0, x: 1.0, y: 2.0, theta: Some(0.5) }],
+                tolerance_m: 0.02,
+                heading_tolerance_rad: 0.1,
+            },
+        };
+        assert_eq!(decode::<Task>(&encode(&t)).unwrap(), t);
+    }
+
+    #[test]
+    fn malformed_payloads_are_rejected_and_counted() {
+        let counter = RejectCounter::default();
+        assert!(counter.decode::<WorldFrame>("k", b"not json").is_none());
+        assert!(counter.decode::<WorldFrame>("k", b"{\"seq\":1}").is_none());
+        assert!(counter
+            .decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":"fast","right_rad_s":0}"#)
+            .is_none());
+        // Out-of-range literals do not sneak in as infinity.
+        assert!(counter
+            .decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1e999,"right_rad_s":0}"#)
+            .is_none());
+        assert!(counter.decode::<WheelCommand>("k", br#"{"seq":-1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#).is_none());
+        assert_eq!(counter.count(), 5);
+        let ok = counter.decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#);
+        assert!(ok.is_some());
+        assert_eq!(counter.count(), 5);
+    }
+
+    #[test]
+    fn non_finite_values_fail_validation() {
+        let mut f = frame();
+        f.robots[0].pose.theta = f64::NAN;
+        assert!(f.validate().unwrap_err().contains("robots[0].pose.theta"));
+        let mut f = frame();
+        f.time_s = -1.0;
+        assert!(f.validate().is_err());
+        let c = WheelCommand { seq: 0, time_s: 0.0, robot: 0, left_rad_s: f64::INFINITY, right_rad_s: 0.0 };
+        assert!(c.validate().is_err());
+    }
+}

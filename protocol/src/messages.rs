@@ -1,0 +1,150 @@
+//! Message types on the bus. SI units, angles in radians, world frame x right, y up,
+//! θ counter-clockwise. Every message carries the tick `seq` and the simulation (or lab)
+//! time `time_s` it refers to; none holds a wall-clock field, so two runs compare byte
+//! for byte.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// A planar pose.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct Pose2 {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+impl Pose2 {
+    pub fn new(x: f64, y: f64, theta: f64) -> Self {
+        Self { x, y, theta }
+    }
+}
+
+/// A planar twist in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct Twist2 {
+    pub vx: f64,
+    pub vy: f64,
+    pub omega: f64,
+}
+
+/// One robot in a world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RobotState {
+    pub id: u32,
+    pub pose: Pose2,
+    pub twist: Twist2,
+}
+
+/// One movable object in a world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ObjectState {
+    pub id: u32,
+    pub pose: Pose2,
+    pub twist: Twist2,
+}
+
+/// Every body's pose and velocity at tick `seq`, like one motion-capture frame.
+/// Key: `pushswarm/<run>/frame`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct WorldFrame {
+    pub seq: u64,
+    pub time_s: f64,
+    pub robots: Vec<RobotState>,
+    pub objects: Vec<ObjectState>,
+}
+
+impl WorldFrame {
+    pub fn robot(&self, id: u32) -> Option<&RobotState> {
+        // Frames list robots in id order, so the index is usually the id.
+        match self.robots.get(id as usize) {
+            Some(r) if r.id == id => Some(r),
+            _ => self.robots.iter().find(|r| r.id == id),
+        }
+    }
+}
+
+/// Wheel angular speeds for one robot, answering frame `seq`.
+/// Key: `pushswarm/<run>/robot/<id>/cmd`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct WheelCommand {
+    pub seq: u64,
+    pub time_s: f64,
+    pub robot: u32,
+    /// Left wheel angular speed, rad/s (positive drives the robot forward).
+    pub left_rad_s: f64,
+    /// Right wheel angular speed, rad/s.
+    pub right_rad_s: f64,
+}
+
+/// A goal for one robot in a `goto` task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RobotGoal {
+    pub robot: u32,
+    pub x: f64,
+    pub y: f64,
+    /// Heading to turn to once at the goal point; `None` leaves the heading free.
+    pub theta: Option<f64>,
+}
+
+/// What the robots are asked to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "mode", rename_all = "snake_case")]
+pub enum TaskKind {
+    /// Hold still.
+    Idle,
+    /// Drive each robot to its goal (position within `tolerance_m`, heading within
+    /// `heading_tolerance_rad` when a heading is given).
+    Goto {
+        goals: Vec<RobotGoal>,
+        tolerance_m: f64,
+        heading_tolerance_rad: f64,
+    },
+    /// The run is over: stop.
+    Done,
+}
+
+/// The coordinator's task, published once per tick in lockstep: computed from frame
+/// `seq - 1` and valid from tick `seq` on. Key: `pushswarm/<run>/task`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Task {
+    pub seq: u64,
+    pub time_s: f64,
+    pub kind: TaskKind,
+}
+
+/// An object target pose with its tolerance. Key: `pushswarm/<run>/targets`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Target {
+    pub object: u32,
+    pub pose: Pose2,
+    pub tolerance_m: f64,
+    /// Orientation tolerance; `None` when the heading does not matter.
+    pub tolerance_rad: Option<f64>,
+}
+
+/// The list of targets and which one is active.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Targets {
+    pub seq: u64,
+    pub time_s: f64,
+    pub targets: Vec<Target>,
+    /// Index of the active target; equal to `targets.len()` when all are reached.
+    pub active: usize,
+}
+
+/// An agent's report of itself for frame `seq`. Key: `pushswarm/<run>/robot/<id>/status`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct AgentStatus {
+    pub seq: u64,
+    pub time_s: f64,
+    pub robot: u32,
+    /// Behaviour running (`idle`, `goto`, ...).
+    pub behaviour: String,
+    /// State of the behaviour's state machine (`driving`, `turning`, `arrived`, ...).
+    pub state: String,
+    /// Distance to the behaviour's goal, metres, when it has one.
+    pub goal_distance_m: Option<f64>,
+    /// Messages this agent rejected so far (bad payloads).
+    pub rejected_messages: u64,
+}

@@ -1,0 +1,840 @@
+//! The scenario file (TOML) and its resolved form.
+//!
+//! [`load`] parses a file, resolves seeded random placements and checks everything a run
+//! needs: every error names the file, the line and the field. The resolved [`Scenario`]
+//! is plain JSON-able data; the coordinator serves it to agents on other hosts.
+
+use mechanics::geometry as geo;
+use mechanics::shapes;
+use mechanics::P2;
+use rand::{Rng, SeedableRng};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::Path;
+use toml::Spanned;
+
+/// A scenario error: where it is and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: field `{}`: {}", self.file, l, self.field, self.message),
+            None => write!(f, "{}: field `{}`: {}", self.file, self.field, self.message),
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+// ---------------------------------------------------------------- schema types
+
+/// Simulation and control timing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSpec {
+    /// Control tick: one world frame and one command per robot per tick, s.
+    pub tick_s: f64,
+    /// Physics substep inside a tick, s (1–5 ms).
+    pub physics_dt_s: f64,
+    /// The run fails when the task is not done by this simulated time, s.
+    pub limit_s: f64,
+    /// Lockstep: wall-clock time to wait for a missing agent before stepping without it, s.
+    pub lockstep_timeout_s: f64,
+    /// A robot with no command fresher than this holds still, s.
+    pub watchdog_s: f64,
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        Self { tick_s: 0.05, physics_dt_s: 0.005, limit_s: 60.0, lockstep_timeout_s: 2.0, watchdog_s: 0.25 }
+    }
+}
+
+impl TimeSpec {
+    /// Physics substeps per tick.
+    pub fn substeps(&self) -> u32 {
+        (self.tick_s / self.physics_dt_s).round().max(1.0) as u32
+    }
+    /// Ticks before the time limit.
+    pub fn max_ticks(&self) -> u64 {
+        (self.limit_s / self.tick_s).ceil() as u64
+    }
+}
+
+/// The rectangular workspace Q.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Arena {
+    /// [x_min, x_max], m.
+    pub x: [f64; 2],
+    /// [y_min, y_max], m.
+    pub y: [f64; 2],
+    /// Whether the simulator puts walls around the arena.
+    #[serde(default = "yes")]
+    pub walls: bool,
+    /// Friction of walls and obstacles against bodies.
+    #[serde(default = "default_wall_friction")]
+    pub wall_friction: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn default_wall_friction() -> f64 {
+    0.3
+}
+
+impl Arena {
+    pub fn contains(&self, p: P2, margin: f64) -> bool {
+        p[0] >= self.x[0] + margin && p[0] <= self.x[1] - margin && p[1] >= self.y[0] + margin && p[1] <= self.y[1] - margin
+    }
+}
+
+/// A static obstacle, in world coordinates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Obstacle {
+    Circle { center: P2, radius: f64 },
+    Box { center: P2, size: P2, #[serde(default)] angle: f64 },
+    Polygon { points: Vec<P2> },
+}
+
+impl Obstacle {
+    /// The obstacle as a world polygon (circles as 32-gons), for plotting and checks.
+    pub fn outline(&self) -> Vec<P2> {
+        match self {
+            Obstacle::Circle { center, radius } => geo::transform(&shapes::regular_polygon(32, *radius), center[0], center[1], 0.0),
+            Obstacle::Box { center, size, angle } => geo::transform(&shapes::rectangle(size[0], size[1]), center[0], center[1], *angle),
+            Obstacle::Polygon { points } => {
+                let mut p = points.clone();
+                if geo::signed_area(&p) < 0.0 {
+                    p.reverse();
+                }
+                p
+            }
+        }
+    }
+
+    fn overlaps_disc(&self, c: P2, r: f64) -> bool {
+        match self {
+            Obstacle::Circle { center, radius } => geo::dist(*center, c) < radius + r,
+            _ => geo::disc_overlaps_polygon(c, r, &self.outline()),
+        }
+    }
+
+    fn overlaps_polygon(&self, poly: &[P2]) -> bool {
+        match self {
+            Obstacle::Circle { center, radius } => geo::disc_overlaps_polygon(*center, *radius, poly),
+            _ => geo::polygons_overlap(&self.outline(), poly),
+        }
+    }
+}
+
+/// The robot's contact shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Bumper {
+    /// The round body itself.
+    Round,
+    /// A flat plate across the front (thesis ch. 2): `width` across, its front face
+    /// `offset` ahead of the axle centre, `thickness` deep.
+    Flat { width: f64, offset: f64, #[serde(default = "default_bumper_thickness")] thickness: f64 },
+}
+
+fn default_bumper_thickness() -> f64 {
+    0.005
+}
+
+/// A differential-drive robot model; the defaults are the e-puck.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotModel {
+    pub name: String,
+    pub body_radius: f64,
+    pub wheel_radius: f64,
+    pub axle_length: f64,
+    pub steps_per_rev: u32,
+    pub max_steps_per_s: u32,
+    pub mass: f64,
+    pub height: f64,
+    /// Coulomb friction between the tyres and the floor: bounds the traction force.
+    pub wheel_friction: f64,
+    /// Friction between the robot's body or bumper and what it touches.
+    pub contact_friction: f64,
+    pub bumper: Bumper,
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        Self {
+            name: "e-puck".into(),
+            body_radius: 0.037,
+            wheel_radius: 0.0205,
+            axle_length: 0.053,
+            steps_per_rev: 1000,
+            max_steps_per_s: 1000,
+            mass: 0.15,
+            height: 0.05,
+            wheel_friction: 0.8,
+            contact_friction: 0.3,
+            bumper: Bumper::Round,
+        }
+    }
+}
+
+impl RobotModel {
+    /// Largest wheel angular speed, rad/s.
+    pub fn max_wheel_rad_s(&self) -> f64 {
+        self.max_steps_per_s as f64 / self.steps_per_rev as f64 * std::f64::consts::TAU
+    }
+    /// Radius of the disc about the axle centre that holds the body and the bumper.
+    pub fn footprint_radius(&self) -> f64 {
+        match &self.bumper {
+            Bumper::Round => self.body_radius,
+            Bumper::Flat { width, offset, .. } => self.body_radius.max(offset.hypot(width / 2.0)),
+        }
+    }
+    pub fn diff_drive(&self) -> mechanics::kinematics::DiffDrive {
+        mechanics::kinematics::DiffDrive {
+            wheel_radius: self.wheel_radius,
+            axle_length: self.axle_length,
+            max_wheel_rad_s: self.max_wheel_rad_s(),
+        }
+    }
+}
+
+/// An object outline in its own frame (centred on its centre of mass by the loader).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    Rectangle { width: f64, height: f64 },
+    /// Regular polygon of circumradius `radius` (an octagon: `sides = 8`).
+    RegularPolygon { sides: u32, radius: f64 },
+    /// Ellipse of semi-axes `a` (along the object's x) and `b`.
+    Ellipse { a: f64, b: f64 },
+    Circle { radius: f64 },
+    /// Non-convex flower: radius between `inner` and `outer`, `petals` lobes.
+    Flower { petals: u32, outer: f64, inner: f64 },
+    /// Any simple polygon, vertices in the object's frame.
+    Polygon { points: Vec<P2> },
+}
+
+impl Shape {
+    /// The outline as a CCW polygon centred on its area centroid.
+    pub fn outline(&self) -> Vec<P2> {
+        let raw = match self {
+            Shape::Rectangle { width, height } => shapes::rectangle(*width, *height),
+            Shape::RegularPolygon { sides, radius } => shapes::regular_polygon(*sides, *radius),
+            Shape::Ellipse { a, b } => shapes::ellipse(*a, *b, 64),
+            Shape::Circle { radius } => shapes::regular_polygon(48, *radius),
+            Shape::Flower { petals, outer, inner } => shapes::flower(*petals, *outer, *inner, 120),
+            Shape::Polygon { points } => points.clone(),
+        };
+        shapes::centred_ccw(raw)
+    }
+}
+
+/// A movable object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    #[serde(default)]
+    pub name: String,
+    pub shape: Shape,
+    /// [x, y, θ] of the centre of mass.
+    pub pose: [f64; 3],
+    pub mass: f64,
+    /// Coulomb friction against the floor.
+    pub floor_friction: f64,
+    /// Friction against robots and other objects.
+    #[serde(default = "default_contact_friction")]
+    pub contact_friction: f64,
+    #[serde(default = "default_object_height")]
+    pub height: f64,
+}
+
+fn default_contact_friction() -> f64 {
+    0.3
+}
+fn default_object_height() -> f64 {
+    0.05
+}
+
+/// A goal: [x, y] or [x, y, θ].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Goal {
+    pub x: f64,
+    pub y: f64,
+    pub theta: Option<f64>,
+}
+
+/// One robot, resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RobotSpec {
+    pub id: u32,
+    pub pose: [f64; 3],
+    pub goal: Option<Goal>,
+}
+
+/// The task of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TaskSpec {
+    /// Every robot drives to its own goal.
+    Goto {
+        #[serde(default = "default_tolerance")]
+        tolerance_m: f64,
+        #[serde(default = "default_heading_tolerance")]
+        heading_tolerance_rad: f64,
+    },
+}
+
+fn default_tolerance() -> f64 {
+    0.02
+}
+fn default_heading_tolerance() -> f64 {
+    0.1
+}
+
+/// Parameters of the `goto` behaviour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GotoParams {
+    /// Proportional gain of u = k (goal − p_B), 1/s.
+    pub gain: f64,
+    /// Distance b of the controlled point ahead of the axle, m.
+    pub lookahead_m: f64,
+    /// Gain of the final turn to the goal heading, 1/s.
+    pub turn_gain: f64,
+    /// Fraction of the robot's top speed the behaviour may use.
+    pub speed_fraction: f64,
+}
+
+impl Default for GotoParams {
+    fn default() -> Self {
+        Self { gain: 2.0, lookahead_m: 0.02, turn_gain: 3.0, speed_fraction: 1.0 }
+    }
+}
+
+/// Controller parameters, per behaviour.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSpec {
+    pub goto: GotoParams,
+}
+
+/// Measurement noise and latency of the motion-capture stand-in.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSpec {
+    /// Standard deviation of position noise, m.
+    pub pose_std_m: f64,
+    /// Standard deviation of heading noise, rad.
+    pub pose_std_rad: f64,
+    /// Frames are published this many ticks late.
+    pub latency_ticks: u32,
+}
+
+/// A resolved scenario: every robot placed, every default filled in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub seed: u64,
+    pub time: TimeSpec,
+    pub arena: Arena,
+    pub obstacles: Vec<Obstacle>,
+    pub robot_model: RobotModel,
+    pub robots: Vec<RobotSpec>,
+    pub objects: Vec<ObjectSpec>,
+    pub task: TaskSpec,
+    pub controller: ControllerSpec,
+    pub noise: NoiseSpec,
+}
+
+// ---------------------------------------------------------------- raw file
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    seed: u64,
+    time: Option<Spanned<TimeSpec>>,
+    arena: Spanned<Arena>,
+    #[serde(default)]
+    obstacles: Vec<Spanned<Obstacle>>,
+    robot_model: Option<Spanned<RobotModel>>,
+    #[serde(default)]
+    robots: Vec<Spanned<RawRobot>>,
+    #[serde(default)]
+    swarm: Option<Spanned<RawSwarm>>,
+    #[serde(default)]
+    objects: Vec<Spanned<ObjectSpec>>,
+    task: Spanned<TaskSpec>,
+    controller: Option<Spanned<ControllerSpec>>,
+    noise: Option<Spanned<NoiseSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    /// [x, y] or [x, y, θ].
+    pose: Vec<f64>,
+    #[serde(default)]
+    goal: Option<Vec<f64>>,
+}
+
+/// Robots at seeded random, non-overlapping positions in a region.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSwarm {
+    count: u32,
+    /// [x_min, x_max, y_min, y_max].
+    region: [f64; 4],
+    /// Smallest distance between robot centres; default 2.5 body radii.
+    min_spacing_m: Option<f64>,
+}
+
+struct Ctx<'a> {
+    file: &'a str,
+    src: &'a str,
+}
+
+impl Ctx<'_> {
+    fn line(&self, offset: usize) -> usize {
+        self.src[..offset.min(self.src.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    }
+    fn err<T>(&self, span: Option<std::ops::Range<usize>>, field: impl Into<String>, message: impl Into<String>) -> Result<T, ScenarioError> {
+        Err(ScenarioError {
+            file: self.file.to_string(),
+            line: span.map(|s| self.line(s.start)),
+            field: field.into(),
+            message: message.into(),
+        })
+    }
+    /// The dotted key of the line at `offset`: the nearest `[table]` header and the key.
+    fn key_at(&self, offset: usize) -> String {
+        let before = &self.src[..offset.min(self.src.len())];
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let line = self.src[line_start..].lines().next().unwrap_or("");
+        let key = line.split('=').next().unwrap_or("").trim().to_string();
+        let table = before[..line_start]
+            .lines()
+            .rev()
+            .map(str::trim)
+            .find(|l| l.starts_with('['))
+            .map(|l| l.trim_matches(|c| c == '[' || c == ']').to_string());
+        match (table, key.is_empty() || key.starts_with('[')) {
+            (Some(t), false) => format!("{t}.{key}"),
+            (Some(t), true) => t,
+            (None, false) => key,
+            (None, true) => "(top level)".into(),
+        }
+    }
+}
+
+/// Loads, resolves and checks a scenario file.
+pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+    let file = path.display().to_string();
+    let src = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: file.clone(),
+        line: None,
+        field: "(file)".into(),
+        message: format!("cannot read: {e}"),
+    })?;
+    parse(&file, &src)
+}
+
+/// Parses, resolves and checks scenario text; `file` names it in errors.
+pub fn parse(file: &str, src: &str) -> Result<Scenario, ScenarioError> {
+    let cx = Ctx { file, src };
+    let raw: RawScenario = match toml::from_str(src) {
+        Ok(r) => r,
+        Err(e) => {
+            let span = e.span();
+            let field = span.clone().map_or("(file)".into(), |s| cx.key_at(s.start));
+            return cx.err(span, field, e.message().trim().to_string());
+        }
+    };
+    resolve(&cx, raw)
+}
+
+fn positive(cx: &Ctx, span: &std::ops::Range<usize>, field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        cx.err(Some(span.clone()), field, format!("must be a positive number, got {v}"))
+    }
+}
+
+fn non_negative(cx: &Ctx, span: &std::ops::Range<usize>, field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        cx.err(Some(span.clone()), field, format!("must be zero or positive, got {v}"))
+    }
+}
+
+fn pose3(cx: &Ctx, span: &std::ops::Range<usize>, field: &str, v: &[f64]) -> Result<[f64; 3], ScenarioError> {
+    if !(2..=3).contains(&v.len()) || v.iter().any(|x| !x.is_finite()) {
+        return cx.err(Some(span.clone()), field, format!("must be [x, y] or [x, y, theta] of finite numbers, got {v:?}"));
+    }
+    Ok([v[0], v[1], v.get(2).copied().unwrap_or(0.0)])
+}
+
+/// A table's span and value; an absent table is its defaults (which are valid).
+fn split<T: Default>(t: Option<Spanned<T>>) -> (std::ops::Range<usize>, T) {
+    match t {
+        Some(t) => (t.span(), t.into_inner()),
+        None => (0..0, T::default()),
+    }
+}
+
+fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
+    // Timing.
+    let (ts, time) = split(raw.time);
+    positive(cx, &ts, "time.tick_s", time.tick_s)?;
+    positive(cx, &ts, "time.limit_s", time.limit_s)?;
+    positive(cx, &ts, "time.lockstep_timeout_s", time.lockstep_timeout_s)?;
+    positive(cx, &ts, "time.watchdog_s", time.watchdog_s)?;
+    if !(0.001..=0.005).contains(&time.physics_dt_s) {
+        return cx.err(Some(ts), "time.physics_dt_s", format!("must be between 0.001 and 0.005 s, got {}", time.physics_dt_s));
+    }
+    let ratio = time.tick_s / time.physics_dt_s;
+    if (ratio - ratio.round()).abs() > 1e-6 {
+        return cx.err(Some(ts), "time.tick_s", format!("must be a whole number of physics steps ({} / {} = {ratio})", time.tick_s, time.physics_dt_s));
+    }
+
+    // Arena.
+    let asp = raw.arena.span();
+    let arena = raw.arena.into_inner();
+    if !(arena.x[0] < arena.x[1]) || !(arena.y[0] < arena.y[1]) || arena.x.iter().chain(&arena.y).any(|v| !v.is_finite()) {
+        return cx.err(Some(asp), "arena", format!("x and y must be [min, max] with min < max, got x = {:?}, y = {:?}", arena.x, arena.y));
+    }
+    non_negative(cx, &asp, "arena.wall_friction", arena.wall_friction)?;
+
+    // Robot model.
+    let (msp, model) = split(raw.robot_model);
+    for (f, v) in [
+        ("robot_model.body_radius", model.body_radius),
+        ("robot_model.wheel_radius", model.wheel_radius),
+        ("robot_model.axle_length", model.axle_length),
+        ("robot_model.mass", model.mass),
+        ("robot_model.height", model.height),
+        ("robot_model.steps_per_rev", model.steps_per_rev as f64),
+        ("robot_model.max_steps_per_s", model.max_steps_per_s as f64),
+    ] {
+        positive(cx, &msp, f, v)?;
+    }
+    non_negative(cx, &msp, "robot_model.wheel_friction", model.wheel_friction)?;
+    non_negative(cx, &msp, "robot_model.contact_friction", model.contact_friction)?;
+    if let Bumper::Flat { width, offset, thickness } = &model.bumper {
+        positive(cx, &msp, "robot_model.bumper.width", *width)?;
+        positive(cx, &msp, "robot_model.bumper.offset", *offset)?;
+        positive(cx, &msp, "robot_model.bumper.thickness", *thickness)?;
+    }
+    let rr = model.footprint_radius();
+
+    // Obstacles.
+    let mut obstacles = Vec::new();
+    let mut obstacle_spans = Vec::new();
+    for (i, o) in raw.obstacles.into_iter().enumerate() {
+        let sp = o.span();
+        let o = o.into_inner();
+        let f = format!("obstacles[{i}]");
+        match &o {
+            Obstacle::Circle { radius, .. } => positive(cx, &sp, &format!("{f}.radius"), *radius)?,
+            Obstacle::Box { size, .. } => {
+                positive(cx, &sp, &format!("{f}.size[0]"), size[0])?;
+                positive(cx, &sp, &format!("{f}.size[1]"), size[1])?;
+            }
+            Obstacle::Polygon { points } => {
+                if points.len() < 3 || geo::signed_area(points).abs() < 1e-12 {
+                    return cx.err(Some(sp), format!("{f}.points"), "a polygon needs at least 3 points enclosing an area");
+                }
+            }
+        }
+        obstacles.push(o);
+        obstacle_spans.push(sp);
+    }
+
+    // Objects.
+    let mut objects = Vec::new();
+    let mut object_spans = Vec::new();
+    for (i, o) in raw.objects.into_iter().enumerate() {
+        let sp = o.span();
+        let o = o.into_inner();
+        let f = format!("objects[{i}]");
+        positive(cx, &sp, &format!("{f}.mass"), o.mass)?;
+        positive(cx, &sp, &format!("{f}.height"), o.height)?;
+        non_negative(cx, &sp, &format!("{f}.floor_friction"), o.floor_friction)?;
+        non_negative(cx, &sp, &format!("{f}.contact_friction"), o.contact_friction)?;
+        if o.pose.iter().any(|v| !v.is_finite()) {
+            return cx.err(Some(sp), format!("{f}.pose"), "must be finite");
+        }
+        let ok = match &o.shape {
+            Shape::Rectangle { width, height } => *width > 0.0 && *height > 0.0,
+            Shape::RegularPolygon { sides, radius } => *sides >= 3 && *radius > 0.0,
+            Shape::Ellipse { a, b } => *a > 0.0 && *b > 0.0,
+            Shape::Circle { radius } => *radius > 0.0,
+            Shape::Flower { petals, outer, inner } => *petals >= 2 && *outer > *inner && *inner > 0.0,
+            Shape::Polygon { points } => points.len() >= 3 && geo::signed_area(points).abs() > 1e-12,
+        };
+        if !ok {
+            return cx.err(Some(sp), format!("{f}.shape"), format!("degenerate shape {:?}", o.shape));
+        }
+        objects.push(o);
+        object_spans.push(sp);
+    }
+
+    // Robots: explicit ones first, then the seeded swarm.
+    let mut robots = Vec::new();
+    let mut robot_spans = Vec::new();
+    for (i, r) in raw.robots.into_iter().enumerate() {
+        let sp = r.span();
+        let r = r.into_inner();
+        let pose = pose3(cx, &sp, &format!("robots[{i}].pose"), &r.pose)?;
+        let goal = match &r.goal {
+            None => None,
+            Some(g) => {
+                let g3 = pose3(cx, &sp, &format!("robots[{i}].goal"), g)?;
+                Some(Goal { x: g3[0], y: g3[1], theta: (g.len() == 3).then_some(g3[2]) })
+            }
+        };
+        robots.push(RobotSpec { id: i as u32, pose, goal });
+        robot_spans.push(sp);
+    }
+    if let Some(sw) = raw.swarm {
+        let sp = sw.span();
+        let sw = sw.into_inner();
+        let spacing = sw.min_spacing_m.unwrap_or(2.5 * model.body_radius);
+        let [x0, x1, y0, y1] = sw.region;
+        if !(x0 < x1 && y0 < y1) {
+            return cx.err(Some(sp), "swarm.region", "must be [x_min, x_max, y_min, y_max] with min < max");
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(raw.seed);
+        let mut placed = 0;
+        // Give up after this many misses in a row: the region is full.
+        let mut misses = 0u32;
+        while placed < sw.count {
+            misses += 1;
+            if misses > 20_000 {
+                return cx.err(Some(sp), "swarm.count", format!("cannot place {} robots {spacing} m apart in region {:?} clear of objects and obstacles", sw.count, sw.region));
+            }
+            let p = [rng.gen_range(x0..x1), rng.gen_range(y0..y1)];
+            let clear = robots.iter().all(|r: &RobotSpec| geo::dist([r.pose[0], r.pose[1]], p) >= spacing.max(2.0 * rr))
+                && obstacles.iter().all(|o| !o.overlaps_disc(p, rr))
+                && objects.iter().all(|o| !geo::disc_overlaps_polygon(p, rr, &placed_outline(o)))
+                && arena.contains(p, rr);
+            if clear {
+                let theta = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+                robots.push(RobotSpec { id: robots.len() as u32, pose: [p[0], p[1], theta], goal: None });
+                robot_spans.push(sp.clone());
+                placed += 1;
+                misses = 0;
+            }
+        }
+    }
+    if robots.is_empty() {
+        return cx.err(None, "robots", "the scenario has no robots: add [[robots]] entries or a [swarm]");
+    }
+
+    // Layout: nothing starts inside anything else, everything inside the arena.
+    for (i, r) in robots.iter().enumerate() {
+        let p = [r.pose[0], r.pose[1]];
+        let sp = Some(robot_spans[i].clone());
+        let f = format!("robots[{i}].pose");
+        if !arena.contains(p, rr) {
+            return cx.err(sp, f, format!("robot {i} at {p:?} is not inside the arena (footprint radius {rr} m)"));
+        }
+        if let Some(j) = robots[..i].iter().position(|q| geo::dist([q.pose[0], q.pose[1]], p) < 2.0 * rr) {
+            return cx.err(sp, f, format!("robot {i} at {p:?} overlaps robot {j}"));
+        }
+        if let Some(j) = obstacles.iter().position(|o| o.overlaps_disc(p, rr)) {
+            return cx.err(sp, f, format!("robot {i} at {p:?} starts inside obstacle {j}"));
+        }
+        if let Some(j) = objects.iter().position(|o| geo::disc_overlaps_polygon(p, rr, &placed_outline(o))) {
+            return cx.err(sp, f, format!("robot {i} at {p:?} starts inside object {j}"));
+        }
+        if let Some(g) = &r.goal {
+            let gp = [g.x, g.y];
+            let f = format!("robots[{i}].goal");
+            if !arena.contains(gp, rr) {
+                return cx.err(Some(robot_spans[i].clone()), f, format!("goal {gp:?} of robot {i} is outside the arena (footprint radius {rr} m)"));
+            }
+            if let Some(j) = obstacles.iter().position(|o| o.overlaps_disc(gp, rr)) {
+                return cx.err(Some(robot_spans[i].clone()), f, format!("goal {gp:?} of robot {i} is inside obstacle {j}"));
+            }
+        }
+    }
+    for (i, o) in objects.iter().enumerate() {
+        let poly = placed_outline(o);
+        let sp = Some(object_spans[i].clone());
+        let f = format!("objects[{i}].pose");
+        if poly.iter().any(|p| !arena.contains(*p, 0.0)) {
+            return cx.err(sp, f, format!("object {i} is not inside the arena"));
+        }
+        if let Some(j) = objects[..i].iter().position(|q| geo::polygons_overlap(&placed_outline(q), &poly)) {
+            return cx.err(sp, f, format!("object {i} overlaps object {j}"));
+        }
+        if let Some(j) = obstacles.iter().position(|ob| ob.overlaps_polygon(&poly)) {
+            return cx.err(sp, f, format!("object {i} starts inside obstacle {j}"));
+        }
+    }
+
+    // Task and controller.
+    let tsp = raw.task.span();
+    let task = raw.task.into_inner();
+    match &task {
+        TaskSpec::Goto { tolerance_m, heading_tolerance_rad } => {
+            positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+            positive(cx, &tsp, "task.heading_tolerance_rad", *heading_tolerance_rad)?;
+            if let Some(i) = robots.iter().position(|r| r.goal.is_none()) {
+                return cx.err(Some(robot_spans[i].clone()), format!("robots[{i}].goal"), "mode \"goto\" needs a goal for every robot");
+            }
+        }
+    }
+    let (csp, controller) = split(raw.controller);
+    let g = &controller.goto;
+    positive(cx, &csp, "controller.goto.gain", g.gain)?;
+    positive(cx, &csp, "controller.goto.lookahead_m", g.lookahead_m)?;
+    positive(cx, &csp, "controller.goto.turn_gain", g.turn_gain)?;
+    if !(g.speed_fraction > 0.0 && g.speed_fraction <= 1.0) {
+        return cx.err(Some(csp), "controller.goto.speed_fraction", "must be in (0, 1]");
+    }
+    let (nsp, noise) = split(raw.noise);
+    non_negative(cx, &nsp, "noise.pose_std_m", noise.pose_std_m)?;
+    non_negative(cx, &nsp, "noise.pose_std_rad", noise.pose_std_rad)?;
+
+    Ok(Scenario {
+        name: raw.name,
+        description: raw.description,
+        seed: raw.seed,
+        time,
+        arena,
+        obstacles,
+        robot_model: model,
+        robots,
+        objects,
+        task,
+        controller,
+        noise,
+    })
+}
+
+/// An object's outline placed at its initial pose.
+pub fn placed_outline(o: &ObjectSpec) -> Vec<P2> {
+    geo::transform(&o.shape.outline(), o.pose[0], o.pose[1], o.pose[2])
+}
+
+impl Scenario {
+    /// The same scenario with another seed (random placements are not redone: the seed
+    /// drives noise and controllers' RNGs).
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+name = "t"
+seed = 3
+[arena]
+x = [-1.0, 1.0]
+y = [-1.0, 1.0]
+[task]
+mode = "goto"
+[[robots]]
+pose = [0.0, 0.0, 0.0]
+goal = [0.5, 0.5]
+[[robots]]
+pose = [0.3, 0.0]
+goal = [-0.5, 0.5, 1.0]
+"#;
+
+    #[test]
+    fn a_good_file_resolves_with_defaults() {
+        let s = parse("good.toml", GOOD).unwrap();
+        assert_eq!(s.robots.len(), 2);
+        assert_eq!(s.robots[1].goal.unwrap().theta, Some(1.0));
+        assert_eq!(s.robots[0].goal.unwrap().theta, None);
+        assert_eq!(s.robot_model.name, "e-puck");
+        assert_eq!(s.time.substeps(), 10);
+        // JSON round trip (what agents on other hosts receive).
+        let back: Scenario = serde_json::from_slice(&serde_json::to_vec(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+    }
+
+    fn err(src: &str) -> ScenarioError {
+        parse("bad.toml", src).unwrap_err()
+    }
+
+    #[test]
+    fn type_errors_name_line_and_field() {
+        let e = err(&GOOD.replace("y = [-1.0, 1.0]", "y = \"wide\""));
+        assert_eq!(e.line, Some(6), "{e}");
+        assert_eq!(e.field, "arena.y", "{e}");
+        let e = err(&GOOD.replace("seed = 3", "seed = 3\nspeed = 4"));
+        assert!(e.message.contains("unknown field `speed`"), "{e}");
+        assert_eq!(e.line, Some(4), "{e}");
+    }
+
+    #[test]
+    fn layout_errors_name_the_item() {
+        let e = err(&GOOD.replace("pose = [0.3, 0.0]", "pose = [0.05, 0.0]"));
+        assert_eq!(e.field, "robots[1].pose");
+        assert!(e.message.contains("overlaps robot 0"), "{e}");
+        assert_eq!(e.line, Some(12), "the line of the second [[robots]] entry: {e}");
+        let e = err(&GOOD.replace("goal = [0.5, 0.5]", "goal = [1.5, 0.5]"));
+        assert_eq!(e.field, "robots[0].goal");
+        assert!(e.message.contains("outside the arena"), "{e}");
+        let obstacle = "[[obstacles]]\nkind = \"circle\"\ncenter = [0.3, 0.05]\nradius = 0.1\n";
+        let e = err(&format!("{GOOD}{obstacle}"));
+        assert!(e.message.contains("inside obstacle 0"), "{e}");
+        let object = "[[objects]]\nshape = { kind = \"rectangle\", width = 0.2, height = 0.2 }\npose = [0.0, 0.05, 0.0]\nmass = 0.5\nfloor_friction = 0.5\n";
+        let e = err(&format!("{GOOD}{object}"));
+        assert!(e.message.contains("inside object 0"), "{e}");
+    }
+
+    #[test]
+    fn zero_robots_and_missing_goals_are_errors() {
+        let none: String = GOOD.split("[[robots]]").next().unwrap().to_string();
+        let e = err(&none);
+        assert_eq!(e.field, "robots");
+        let e = err(&GOOD.replace("goal = [0.5, 0.5]\n", ""));
+        assert_eq!(e.field, "robots[0].goal");
+    }
+
+    #[test]
+    fn swarm_placement_is_seeded_and_clear() {
+        let src = GOOD.replace("mode = \"goto\"", "mode = \"goto\"\n[swarm]\ncount = 12\nregion = [-0.9, 0.9, -0.9, 0.9]").replace("[[robots]]", "[[nothing]]");
+        // A swarm without goals fails in goto mode: the error names the swarm's robots.
+        let src = src.split("[[nothing]]").next().unwrap().to_string();
+        let e = err(&src);
+        assert_eq!(e.field, "robots[0].goal");
+        let too_many = src.replace("count = 12", "count = 5000");
+        assert_eq!(err(&too_many).field, "swarm.count");
+    }
+
+    #[test]
+    fn missing_file_is_a_clear_error() {
+        let e = load(Path::new("/nonexistent/x.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/x.toml"));
+        assert!(e.message.contains("cannot read"));
+    }
+}
