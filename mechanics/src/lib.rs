@@ -2,6 +2,7 @@
 //! geometry, object outlines, differential-drive kinematics and the single-integrator →
 //! unicycle feedback linearization. Pure math: no I/O, no transport.
 
+pub mod friction;
 pub mod geometry;
 pub mod kinematics;
 pub mod shapes;

@@ -1,1 +1,17 @@
-//! simulator
+//! The physical plant (DESIGN.md §6): a rapier3d world with a ground plane in which
+//! differential-drive robots push extruded objects. Robots are driven by wheel speeds
+//! through tyres with a bounded grip; objects slide with Coulomb friction over their
+//! footprint. The plant is independent of the controllers' models.
+//!
+//! Also here: the motion-capture stand-in (noise, latency) and the lockstep clock logic,
+//! both pure (no transport, no clock reads).
+
+pub mod bodies;
+pub mod lockstep;
+pub mod mocap;
+pub mod plant;
+pub mod traction;
+
+pub use lockstep::Lockstep;
+pub use mocap::Mocap;
+pub use plant::Plant;

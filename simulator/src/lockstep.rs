@@ -1,0 +1,179 @@
+//! The lockstep clock (DESIGN.md §5) as pure logic: after frame k is published, the
+//! simulator steps only when every live agent has answered tick k and the coordinator
+//! has published its task for tick k + 1, or when the wall-clock timeout passes (then the
+//! missing robots hold still). Time is passed in; nothing here reads a clock.
+
+use std::collections::BTreeSet;
+
+#[derive(Debug, Clone)]
+pub struct Lockstep {
+    tick: u64,
+    live: BTreeSet<u32>,
+    answered: BTreeSet<u32>,
+    coordinator_done: bool,
+    started_at: f64,
+    timeout_s: f64,
+    /// Ticks that went ahead on the timeout.
+    pub timeouts: u64,
+    /// Commands that arrived for a tick already stepped.
+    pub late: u64,
+}
+
+/// What the simulator may do now.
+#[derive(Debug, PartialEq)]
+pub enum Gate {
+    Wait,
+    /// Step; the listed live robots did not answer and hold still.
+    Step { missing: Vec<u32> },
+}
+
+impl Lockstep {
+    pub fn new(timeout_s: f64) -> Self {
+        Self {
+            tick: 0,
+            live: BTreeSet::new(),
+            answered: BTreeSet::new(),
+            coordinator_done: false,
+            started_at: 0.0,
+            timeout_s,
+            timeouts: 0,
+            late: 0,
+        }
+    }
+
+    pub fn set_live(&mut self, robot: u32, live: bool) {
+        if live {
+            self.live.insert(robot);
+        } else {
+            self.live.remove(&robot);
+        }
+    }
+
+    pub fn live(&self) -> usize {
+        self.live.len()
+    }
+
+    /// Frame `tick` was published at `now`.
+    pub fn begin(&mut self, tick: u64, now: f64) {
+        self.tick = tick;
+        self.answered.clear();
+        self.coordinator_done = false;
+        self.started_at = now;
+    }
+
+    /// A command for tick `seq` from `robot`; returns whether it counts for this tick.
+    pub fn command(&mut self, robot: u32, seq: u64) -> bool {
+        if seq == self.tick {
+            self.answered.insert(robot);
+            true
+        } else {
+            if seq < self.tick {
+                self.late += 1;
+            }
+            false
+        }
+    }
+
+    /// The coordinator's task for tick `seq` arrived.
+    pub fn task(&mut self, seq: u64) {
+        if seq > self.tick {
+            self.coordinator_done = true;
+        }
+    }
+
+    pub fn gate(&mut self, now: f64) -> Gate {
+        let all = self.live.iter().all(|r| self.answered.contains(r));
+        if all && self.coordinator_done {
+            return Gate::Step { missing: Vec::new() };
+        }
+        if now - self.started_at >= self.timeout_s {
+            self.timeouts += 1;
+            let missing = self.live.iter().filter(|r| !self.answered.contains(r)).copied().collect();
+            return Gate::Step { missing };
+        }
+        Gate::Wait
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_when_all_live_answered_and_the_coordinator_spoke() {
+        let mut l = Lockstep::new(1.0);
+        l.set_live(0, true);
+        l.set_live(1, true);
+        l.begin(5, 0.0);
+        assert_eq!(l.gate(0.1), Gate::Wait);
+        assert!(l.command(0, 5));
+        assert!(!l.command(1, 4), "a stale command does not count");
+        assert_eq!(l.late, 1);
+        l.command(1, 5);
+        assert_eq!(l.gate(0.1), Gate::Wait, "the coordinator has not answered");
+        l.task(6);
+        assert_eq!(l.gate(0.1), Gate::Step { missing: vec![] });
+    }
+
+    #[test]
+    fn a_silent_robot_is_left_behind_after_the_timeout() {
+        let mut l = Lockstep::new(1.0);
+        l.set_live(0, true);
+        l.set_live(1, true);
+        l.begin(0, 10.0);
+        l.command(0, 0);
+        l.task(1);
+        assert_eq!(l.gate(10.5), Gate::Wait);
+        assert_eq!(l.gate(11.0), Gate::Step { missing: vec![1] });
+        assert_eq!(l.timeouts, 1);
+        // A robot that left (liveliness token gone) is not waited for.
+        l.set_live(1, false);
+        l.begin(1, 12.0);
+        l.command(0, 1);
+        l.task(2);
+        assert_eq!(l.gate(12.0), Gate::Step { missing: vec![] });
+    }
+}
+
+/// Real-time mode: a robot whose newest command is older than the timeout holds still.
+#[derive(Debug, Clone)]
+pub struct Watchdog {
+    last: Vec<Option<f64>>,
+    timeout_s: f64,
+}
+
+impl Watchdog {
+    pub fn new(robots: usize, timeout_s: f64) -> Self {
+        Self { last: vec![None; robots], timeout_s }
+    }
+
+    pub fn fed(&mut self, robot: u32, now: f64) {
+        if let Some(t) = self.last.get_mut(robot as usize) {
+            *t = Some(now);
+        }
+    }
+
+    /// Robots to hold still at `now`: never commanded, or silent for longer than the timeout.
+    pub fn stale(&self, now: f64) -> impl Iterator<Item = u32> + '_ {
+        self.last
+            .iter()
+            .enumerate()
+            .filter(move |(_, t)| t.is_none_or(|t| now - t > self.timeout_s))
+            .map(|(i, _)| i as u32)
+    }
+}
+
+#[cfg(test)]
+mod watchdog_tests {
+    use super::*;
+
+    #[test]
+    fn stale_robots_are_named() {
+        let mut w = Watchdog::new(3, 0.25);
+        w.fed(0, 1.0);
+        w.fed(1, 0.5);
+        assert_eq!(w.stale(1.1).collect::<Vec<_>>(), vec![1, 2]);
+        w.fed(7, 1.0); // unknown robot: ignored
+        assert_eq!(w.stale(1.3).collect::<Vec<_>>(), vec![0, 1, 2]);
+    }
+}

@@ -1,0 +1,175 @@
+//! The plant: one rapier world stepped in physics substeps inside each control tick.
+
+use crate::bodies::{self, GRAVITY};
+use crate::traction::{TyreParams, Wheel};
+use protocol::scenario::Scenario;
+use protocol::{ObjectState, Pose2, RobotState, Twist2, WorldFrame};
+use rapier3d_f64::prelude::*;
+
+struct RobotBody {
+    handle: RigidBodyHandle,
+    wheels: [Wheel; 2],
+    /// Commanded wheel angular speeds (left, right), rad/s, already clamped.
+    cmd: [f64; 2],
+}
+
+/// The physical plant of a scenario.
+pub struct Plant {
+    world: PhysicsWorld,
+    robots: Vec<RobotBody>,
+    objects: Vec<RigidBodyHandle>,
+    tyre: TyreParams,
+    half_axle: f64,
+    wheel_radius: f64,
+    max_wheel: f64,
+    substeps: u32,
+    dt: f64,
+    tick: u64,
+    tick_s: f64,
+}
+
+impl Plant {
+    pub fn new(sc: &Scenario) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -GRAVITY);
+        let p = &mut world.integration_parameters;
+        p.dt = sc.time.physics_dt_s;
+        // Centimetre-scale bodies: scale the solver's tolerances to them.
+        p.length_unit = 0.1;
+        // One friction constraint at the manifold's centre plus a twist constraint per
+        // manifold. Per-point Coulomb friction is biased here: rapier projects each point's
+        // 2x2 solve onto the friction disc, which skews the force away from the slip
+        // direction when the point is off the centre of mass (measured: up to 17 % low).
+        p.friction_model = FrictionModel::Simplified;
+        p.num_solver_iterations = 8;
+        bodies::ground(&mut world, sc);
+        bodies::walls_and_obstacles(&mut world, sc);
+        let robots = sc
+            .robots
+            .iter()
+            .map(|r| RobotBody { handle: bodies::robot(&mut world, &sc.robot_model, r.pose), wheels: Default::default(), cmd: [0.0; 2] })
+            .collect();
+        let objects = sc.objects.iter().map(|o| bodies::object(&mut world, o)).collect();
+        let m = &sc.robot_model;
+        Self {
+            world,
+            robots,
+            objects,
+            tyre: TyreParams::new(m.mass, m.wheel_friction, GRAVITY, sc.time.physics_dt_s),
+            half_axle: m.axle_length / 2.0,
+            wheel_radius: m.wheel_radius,
+            max_wheel: m.max_wheel_rad_s(),
+            substeps: sc.time.substeps(),
+            dt: sc.time.physics_dt_s,
+            tick: 0,
+            tick_s: sc.time.tick_s,
+        }
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.tick_s
+    }
+
+    pub fn robot_count(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// Sets a robot's wheel speeds (rad/s), clamped to the motors' limit. Unknown robots
+    /// and non-finite speeds are ignored (the codec has already rejected them).
+    pub fn set_command(&mut self, robot: u32, left: f64, right: f64) {
+        if let Some(r) = self.robots.get_mut(robot as usize) {
+            if left.is_finite() && right.is_finite() {
+                r.cmd = [left.clamp(-self.max_wheel, self.max_wheel), right.clamp(-self.max_wheel, self.max_wheel)];
+            }
+        }
+    }
+
+    /// The robot holds still: wheels commanded to zero (the tyres brake it).
+    pub fn hold(&mut self, robot: u32) {
+        self.set_command(robot, 0.0, 0.0);
+    }
+
+    /// Advances one control tick.
+    pub fn step(&mut self) {
+        for _ in 0..self.substeps {
+            self.apply_traction();
+            self.world.step();
+        }
+        self.tick += 1;
+    }
+
+    fn apply_traction(&mut self) {
+        for r in &mut self.robots {
+            let rb = &mut self.world.bodies[r.handle];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            let pos = rb.translation();
+            let th = bodies::yaw(rb.rotation());
+            let (s, c) = th.sin_cos();
+            let fwd = [c, s];
+            for (k, side) in [(0usize, 1.0f64), (1, -1.0)] {
+                // Left wheel at +y of the body, right wheel at −y.
+                let at = Vector::new(pos.x - s * side * self.half_axle, pos.y + c * side * self.half_axle, 0.0);
+                let v = rb.velocity_at_point(at);
+                let rim = self.wheel_radius * r.cmd[k];
+                let slip = [v.x - rim * fwd[0], v.y - rim * fwd[1]];
+                let f = r.wheels[k].force(slip, &self.tyre, self.dt);
+                rb.add_force_at_point(Vector::new(f[0], f[1], 0.0), at, true);
+            }
+        }
+    }
+
+    fn state(&self, h: RigidBodyHandle) -> (Pose2, Twist2) {
+        let rb = &self.world.bodies[h];
+        let t = rb.translation();
+        let v = rb.linvel();
+        (
+            Pose2::new(t.x, t.y, bodies::yaw(rb.rotation())),
+            Twist2 { vx: v.x, vy: v.y, omega: rb.angvel().z },
+        )
+    }
+
+    /// The true state of every body now.
+    pub fn frame(&self) -> WorldFrame {
+        WorldFrame {
+            seq: self.tick,
+            time_s: self.time_s(),
+            robots: self
+                .robots
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let (pose, twist) = self.state(r.handle);
+                    RobotState { id: i as u32, pose, twist }
+                })
+                .collect(),
+            objects: self
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(i, h)| {
+                    let (pose, twist) = self.state(*h);
+                    ObjectState { id: i as u32, pose, twist }
+                })
+                .collect(),
+        }
+    }
+
+    /// Sets an object's planar velocity (tests and experiments).
+    pub fn set_object_velocity(&mut self, object: usize, vx: f64, vy: f64, omega: f64) {
+        let rb = &mut self.world.bodies[self.objects[object]];
+        rb.set_linvel(Vector::new(vx, vy, 0.0), true);
+        rb.set_angvel(Vector::new(0.0, 0.0, omega), true);
+    }
+
+    /// Applies a constant planar force at an object's centre for the coming ticks.
+    pub fn push_object(&mut self, object: usize, fx: f64, fy: f64) {
+        let rb = &mut self.world.bodies[self.objects[object]];
+        rb.reset_forces(false);
+        rb.add_force(Vector::new(fx, fy, 0.0), true);
+    }
+}
