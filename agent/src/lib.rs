@@ -1,1 +1,69 @@
-//! agent
+//! One robot's behaviour as pure step functions (DESIGN.md §3): given the world frame
+//! and the task, produce the wheel command and the status. No transport, no clock.
+
+pub mod goto;
+
+use goto::Goto;
+use mechanics::kinematics::DiffDrive;
+use protocol::scenario::Scenario;
+use protocol::{AgentStatus, Task, TaskKind, WheelCommand, WorldFrame};
+
+/// The agent of robot `id`.
+pub struct Agent {
+    id: u32,
+    drive: DiffDrive,
+    steps_per_rev: u32,
+    goto: Goto,
+}
+
+/// Rounds a wheel speed to the motor's resolution: e-puck steppers take whole steps/s.
+pub fn quantize(rad_s: f64, steps_per_rev: u32) -> f64 {
+    let per_step = std::f64::consts::TAU / steps_per_rev as f64;
+    (rad_s / per_step).round() * per_step
+}
+
+impl Agent {
+    pub fn new(id: u32, scenario: &Scenario) -> Self {
+        let drive = scenario.robot_model.diff_drive();
+        Self { id, drive, steps_per_rev: scenario.robot_model.steps_per_rev, goto: Goto::new(scenario.controller.goto.clone(), drive) }
+    }
+
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// One tick: the command answering `frame` under `task`.
+    pub fn step(&mut self, frame: &WorldFrame, task: &Task, rejected: u64) -> (WheelCommand, AgentStatus) {
+        let me = frame.robot(self.id);
+        let (wheels, behaviour, state, distance) = match (&task.kind, me) {
+            (TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad }, Some(me)) => match goals.iter().find(|g| g.robot == self.id) {
+                Some(goal) => {
+                    let out = self.goto.step(&me.pose, goal, *tolerance_m, *heading_tolerance_rad);
+                    (out.wheels, "goto", out.state.as_str(), Some(out.distance))
+                }
+                None => ((0.0, 0.0), "goto", "no_goal", None),
+            },
+            (_, None) => ((0.0, 0.0), "idle", "not_in_frame", None),
+            (TaskKind::Idle, _) => ((0.0, 0.0), "idle", "idle", None),
+            (TaskKind::Done, _) => ((0.0, 0.0), "idle", "done", None),
+        };
+        let (l, r) = self.drive.saturate(wheels.0, wheels.1);
+        let cmd = WheelCommand {
+            seq: frame.seq,
+            time_s: frame.time_s,
+            robot: self.id,
+            left_rad_s: quantize(l, self.steps_per_rev),
+            right_rad_s: quantize(r, self.steps_per_rev),
+        };
+        let status = AgentStatus {
+            seq: frame.seq,
+            time_s: frame.time_s,
+            robot: self.id,
+            behaviour: behaviour.into(),
+            state: state.into(),
+            goal_distance_m: distance,
+            rejected_messages: rejected,
+        };
+        (cmd, status)
+    }
+}
