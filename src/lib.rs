@@ -1,1 +1,14 @@
-//! pushswarm
+//! pushswarm: mobile robots that move objects by pushing them.
+//!
+//! This crate is the launcher and the thin shells around the pure role logic of the
+//! workspace crates (DESIGN.md §3): each shell subscribes, calls `step`, publishes.
+
+pub mod bench;
+pub mod bus;
+pub mod launcher;
+pub mod plot;
+pub mod recorder;
+pub mod roles;
+pub mod scene;
+
+pub use launcher::{run, RunOptions, RunOutcome};

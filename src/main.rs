@@ -1,1 +1,232 @@
-fn main() {}
+//! `pushswarm`: the launcher CLI, and every role as a subcommand so one robot's agent can
+//! run on another host.
+
+use clap::{Args, Parser, Subcommand};
+use protocol::keys::Keys;
+use protocol::session::BusOptions;
+use pushswarm::launcher::{self, LaunchError, RunOptions};
+use pushswarm::roles::{agent_node, coordinator_node, simulator_node, Clock};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "pushswarm", version, about = "Mobile robots that move objects by pushing them")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Args, Clone)]
+struct Bus {
+    /// Run name: isolates concurrent runs on one router (`pushswarm/<run>/...`).
+    #[arg(long)]
+    run: String,
+    /// Router endpoint(s) to connect to.
+    #[arg(long, default_value = protocol::session::DEFAULT_ENDPOINT)]
+    connect: Vec<String>,
+    /// Zenoh JSON5 config file (TLS, ACL, ...); the endpoints above are applied on top.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Real-time clock instead of lockstep.
+    #[arg(long)]
+    realtime: bool,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario: a router plus one OS process per robot (or all in one with --in-process).
+    Run {
+        scenario: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long)]
+        in_process: bool,
+        #[arg(long)]
+        realtime: bool,
+        /// Router endpoint to listen on (default: a free TCP port on 127.0.0.1).
+        #[arg(long)]
+        listen: Option<String>,
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
+    /// Run the built-in demo scenario.
+    Demo {
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        in_process: bool,
+    },
+    /// One robot's agent.
+    Agent {
+        #[arg(long)]
+        id: u32,
+        #[command(flatten)]
+        bus: Bus,
+    },
+    /// The physics plant.
+    Simulator {
+        #[arg(long)]
+        scenario: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[command(flatten)]
+        bus: Bus,
+    },
+    /// The task layer.
+    Coordinator {
+        #[arg(long)]
+        scenario: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[command(flatten)]
+        bus: Bus,
+    },
+    /// A standalone Zenoh router for lab set-ups (roles on several hosts).
+    Router {
+        #[arg(long, default_value = protocol::session::DEFAULT_ENDPOINT)]
+        listen: Vec<String>,
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
+    /// Measure the performance figures of the README.
+    Bench {
+        /// Folder with goto-20.toml.
+        #[arg(long, default_value = "scenarios")]
+        scenarios: PathBuf,
+        /// One repeat, fewer ticks.
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Write the JSON Schemas of every message into a folder.
+    Schema { dir: PathBuf },
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("tokio runtime")
+}
+
+fn bus_opts(b: &Bus) -> BusOptions {
+    BusOptions { endpoints: b.connect.clone(), config_file: b.zenoh_config.clone() }
+}
+
+fn clock(b: &Bus) -> Clock {
+    if b.realtime {
+        Clock::Realtime
+    } else {
+        Clock::Lockstep
+    }
+}
+
+fn fail(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(2)
+}
+
+fn run_scenario(opts: RunOptions) -> ExitCode {
+    match runtime().block_on(launcher::run(opts)) {
+        Ok(o) => {
+            println!("{}", launcher::table(&o));
+            if o.summary.success {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(LaunchError::Scenario(e)) => fail(e),
+        Err(e) => fail(e),
+    }
+}
+
+fn load(path: &std::path::Path, seed: Option<u64>) -> Result<protocol::Scenario, ExitCode> {
+    protocol::scenario::load_with_seed(path, seed).map_err(fail)
+}
+
+fn role<F, T>(f: F) -> ExitCode
+where
+    F: std::future::Future<Output = Result<T, pushswarm::bus::Error>>,
+{
+    match runtime().block_on(f) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().cmd {
+        Cmd::Run { scenario, out, seed, in_process, realtime, listen, zenoh_config } => {
+            run_scenario(RunOptions { scenario, out, seed, in_process, realtime, listen, zenoh_config, progress: true, exe: None })
+        }
+        Cmd::Demo { out, in_process } => {
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("demo-{}", std::process::id())));
+            match launcher::write_demo(&out) {
+                Ok(path) => run_scenario(RunOptions { scenario: path, out: Some(out), in_process, progress: true, ..Default::default() }),
+                Err(e) => fail(e),
+            }
+        }
+        Cmd::Agent { id, bus } => role(async {
+            let keys = Keys::new(&bus.run)?;
+            let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
+            agent_node::run(s, keys, id, clock(&bus)).await
+        }),
+        Cmd::Simulator { scenario, seed, bus } => match load(&scenario, seed) {
+            Ok(sc) => role(async {
+                let keys = Keys::new(&bus.run)?;
+                let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
+                simulator_node::run(s, keys, sc, clock(&bus)).await
+            }),
+            Err(c) => c,
+        },
+        Cmd::Coordinator { scenario, seed, bus } => match load(&scenario, seed) {
+            Ok(sc) => role(async {
+                let keys = Keys::new(&bus.run)?;
+                let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
+                coordinator_node::run(s, keys, sc).await
+            }),
+            Err(c) => c,
+        },
+        Cmd::Router { listen, zenoh_config } => role(async {
+            let _r = pushswarm::bus::router(&BusOptions { endpoints: listen.clone(), config_file: zenoh_config }).await?;
+            eprintln!("router listening on {listen:?}; Ctrl-C stops it");
+            tokio::signal::ctrl_c().await?;
+            Ok(())
+        }),
+        Cmd::Bench { scenarios, quick } => match runtime().block_on(pushswarm::bench::all(&scenarios, quick)) {
+            Ok(table) => {
+                println!("{table}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
+        Cmd::Schema { dir } => {
+            if let Err(e) = write_schemas(&dir) {
+                return fail(e);
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn write_schemas(dir: &std::path::Path) -> std::io::Result<()> {
+    use protocol::*;
+    std::fs::create_dir_all(dir)?;
+    let all = [
+        ("WorldFrame", serde_json::to_string_pretty(&schemars::schema_for!(WorldFrame))),
+        ("WheelCommand", serde_json::to_string_pretty(&schemars::schema_for!(WheelCommand))),
+        ("Task", serde_json::to_string_pretty(&schemars::schema_for!(Task))),
+        ("Targets", serde_json::to_string_pretty(&schemars::schema_for!(Targets))),
+        ("AgentStatus", serde_json::to_string_pretty(&schemars::schema_for!(AgentStatus))),
+        ("RunSummary", serde_json::to_string_pretty(&schemars::schema_for!(RunSummary))),
+        ("SimStats", serde_json::to_string_pretty(&schemars::schema_for!(SimStats))),
+        ("Scenario", serde_json::to_string_pretty(&schemars::schema_for!(Scenario))),
+    ];
+    for (name, s) in all {
+        std::fs::write(dir.join(format!("{name}.json")), s.map_err(std::io::Error::other)?)?;
+    }
+    Ok(())
+}

@@ -170,6 +170,22 @@ impl Validate for RunSummary {
     }
 }
 
+impl Validate for SimStats {
+    fn validate(&self) -> Result<(), String> {
+        for (f, v) in [
+            ("wall_s", self.wall_s),
+            ("ticks_per_s", self.ticks_per_s),
+            ("real_time_factor", self.real_time_factor),
+            ("round_trip_median_ms", self.round_trip_median_ms),
+            ("round_trip_p99_ms", self.round_trip_p99_ms),
+            ("step_median_ms", self.step_median_ms),
+        ] {
+            finite(f, v)?;
+        }
+        Ok(())
+    }
+}
+
 impl Validate for serde_json::Value {
     fn validate(&self) -> Result<(), String> {
         Ok(())

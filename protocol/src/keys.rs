@@ -31,6 +31,9 @@ impl Keys {
     pub fn targets(&self) -> String {
         format!("{}/targets", self.root)
     }
+    pub fn sim_stats(&self) -> String {
+        format!("{}/sim_stats", self.root)
+    }
     pub fn summary(&self) -> String {
         format!("{}/summary", self.root)
     }

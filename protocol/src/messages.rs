@@ -148,3 +148,22 @@ pub struct AgentStatus {
     /// Messages this agent rejected so far (bad payloads).
     pub rejected_messages: u64,
 }
+
+/// The simulator's timing report, published once at the end of a run (wall-clock
+/// figures, so kept out of the frames). Key: `pushswarm/<run>/sim_stats`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SimStats {
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub ticks_per_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+    /// Frame published → last command of that tick received, median, ms.
+    pub round_trip_median_ms: f64,
+    pub round_trip_p99_ms: f64,
+    /// Physics step per tick, median, ms.
+    pub step_median_ms: f64,
+    pub lockstep_timeouts: u64,
+    pub late_commands: u64,
+    pub rejected_messages: u64,
+}

@@ -446,6 +446,11 @@ impl Ctx<'_> {
 
 /// Loads, resolves and checks a scenario file.
 pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+    load_with_seed(path, None)
+}
+
+/// [`load`], with the file's seed replaced (random placements follow the seed).
+pub fn load_with_seed(path: &Path, seed: Option<u64>) -> Result<Scenario, ScenarioError> {
     let file = path.display().to_string();
     let src = std::fs::read_to_string(path).map_err(|e| ScenarioError {
         file: file.clone(),
@@ -453,13 +458,18 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         field: "(file)".into(),
         message: format!("cannot read: {e}"),
     })?;
-    parse(&file, &src)
+    parse_with_seed(&file, &src, seed)
 }
 
 /// Parses, resolves and checks scenario text; `file` names it in errors.
 pub fn parse(file: &str, src: &str) -> Result<Scenario, ScenarioError> {
+    parse_with_seed(file, src, None)
+}
+
+/// [`parse`], with the file's seed replaced.
+pub fn parse_with_seed(file: &str, src: &str, seed: Option<u64>) -> Result<Scenario, ScenarioError> {
     let cx = Ctx { file, src };
-    let raw: RawScenario = match toml::from_str(src) {
+    let mut raw: RawScenario = match toml::from_str(src) {
         Ok(r) => r,
         Err(e) => {
             let span = e.span();
@@ -467,6 +477,9 @@ pub fn parse(file: &str, src: &str) -> Result<Scenario, ScenarioError> {
             return cx.err(span, field, e.message().trim().to_string());
         }
     };
+    if let Some(seed) = seed {
+        raw.seed = seed;
+    }
     resolve(&cx, raw)
 }
 
@@ -738,14 +751,6 @@ pub fn placed_outline(o: &ObjectSpec) -> Vec<P2> {
     geo::transform(&o.shape.outline(), o.pose[0], o.pose[1], o.pose[2])
 }
 
-impl Scenario {
-    /// The same scenario with another seed (random placements are not redone: the seed
-    /// drives noise and controllers' RNGs).
-    pub fn with_seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
-        self
-    }
-}
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,62 @@
+//! SVG plots of a run: robot and object trajectories over the arena.
+
+use crate::recorder::Trajectories;
+use mechanics::geometry::transform;
+use plotters::prelude::*;
+use protocol::scenario::Scenario;
+use std::path::Path;
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// Trajectory plot (thesis Fig. 4.10 style): arena, obstacles, objects at start (light)
+/// and end (dark) with their centre paths, robot paths from start (circle) to end
+/// (filled), goals (crosses).
+pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), Error> {
+    let [x0, x1] = sc.arena.x;
+    let [y0, y1] = sc.arena.y;
+    let width = 900u32;
+    let height = ((width as f64 - 80.0) * (y1 - y0) / (x1 - x0) + 90.0).clamp(200.0, 2000.0) as u32;
+    let root = SVGBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{} (seed {})", sc.name, sc.seed), ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart.configure_mesh().x_desc("x [m]").y_desc("y [m]").light_line_style(WHITE.mix(0.0)).draw()?;
+    let grey = RGBColor(120, 120, 120);
+    for o in &sc.obstacles {
+        let pts: Vec<(f64, f64)> = o.outline().iter().map(|p| (p[0], p[1])).collect();
+        chart.draw_series(std::iter::once(Polygon::new(pts, grey.mix(0.6).filled())))?;
+    }
+    for (i, o) in sc.objects.iter().enumerate() {
+        let out = o.shape.outline();
+        let path = tr.objects.get(i).cloned().unwrap_or_default();
+        let draw = |pose: [f64; 3], alpha: f64, chart: &mut ChartContext<_, _>| -> Result<(), Error> {
+            let mut pts: Vec<(f64, f64)> = transform(&out, pose[0], pose[1], pose[2]).iter().map(|p| (p[0], p[1])).collect();
+            pts.push(pts[0]);
+            chart.draw_series(std::iter::once(PathElement::new(pts, RED.mix(alpha).stroke_width(2))))?;
+            Ok(())
+        };
+        draw(o.pose, 0.3, &mut chart)?;
+        if let Some(last) = path.last() {
+            draw(*last, 1.0, &mut chart)?;
+        }
+        chart.draw_series(std::iter::once(PathElement::new(path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(), RED.stroke_width(1))))?;
+    }
+    for (i, r) in sc.robots.iter().enumerate() {
+        let c = Palette99::pick(i).to_rgba();
+        let path = tr.robots.get(i).cloned().unwrap_or_default();
+        chart.draw_series(std::iter::once(PathElement::new(path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(), c.stroke_width(2))))?;
+        chart.draw_series(std::iter::once(Circle::new((r.pose[0], r.pose[1]), 4, c.stroke_width(1))))?;
+        if let Some(p) = path.last() {
+            chart.draw_series(std::iter::once(Circle::new((p[0], p[1]), 4, c.filled())))?;
+        }
+        if let Some(g) = r.goal {
+            chart.draw_series(std::iter::once(Cross::new((g.x, g.y), 5, BLACK.stroke_width(1))))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,241 @@
+//! The recorder: every message of a run into one MCAP file (topic = key expression,
+//! `json` messages with `jsonschema` schemas generated from the protocol types), plus a
+//! Foxglove scene channel. Chunks are flushed at least once a second so a killed run
+//! leaves a readable file.
+
+use crate::scene;
+use mechanics::P2;
+use protocol::scenario::Scenario;
+use protocol::{AgentStatus, RunSummary, SimStats, Targets, Task, WheelCommand, WorldFrame};
+use schemars::JsonSchema;
+use serde::Deserialize;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// What a run looked like, for plots and the console.
+#[derive(Debug, Default, Clone)]
+pub struct Trajectories {
+    /// Per robot, its position at every frame.
+    pub robots: Vec<Vec<P2>>,
+    /// Per object, its pose [x, y, θ] at every frame.
+    pub objects: Vec<Vec<[f64; 3]>>,
+}
+
+/// The kinds of message on the bus, by key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Kind {
+    Frame,
+    Task,
+    Targets,
+    Summary,
+    SimStats,
+    Cmd,
+    Status,
+    Other,
+}
+
+fn kind_of(root: &str, key: &str) -> Kind {
+    let Some(rest) = key.strip_prefix(root).and_then(|r| r.strip_prefix('/')) else { return Kind::Other };
+    match rest {
+        "frame" => Kind::Frame,
+        "task" => Kind::Task,
+        "targets" => Kind::Targets,
+        "summary" => Kind::Summary,
+        "sim_stats" => Kind::SimStats,
+        r if r.starts_with("robot/") && r.ends_with("/cmd") => Kind::Cmd,
+        r if r.starts_with("robot/") && r.ends_with("/status") => Kind::Status,
+        _ => Kind::Other,
+    }
+}
+
+fn schema_of<T: JsonSchema>() -> Vec<u8> {
+    serde_json::to_vec(&schemars::schema_for!(T)).expect("schemas serialise")
+}
+
+fn schema(kind: Kind) -> Option<(&'static str, Vec<u8>)> {
+    Some(match kind {
+        Kind::Frame => ("pushswarm.WorldFrame", schema_of::<WorldFrame>()),
+        Kind::Task => ("pushswarm.Task", schema_of::<Task>()),
+        Kind::Targets => ("pushswarm.Targets", schema_of::<Targets>()),
+        Kind::Summary => ("pushswarm.RunSummary", schema_of::<RunSummary>()),
+        Kind::SimStats => ("pushswarm.SimStats", schema_of::<SimStats>()),
+        Kind::Cmd => ("pushswarm.WheelCommand", schema_of::<WheelCommand>()),
+        Kind::Status => ("pushswarm.AgentStatus", schema_of::<AgentStatus>()),
+        Kind::Other => return None,
+    })
+}
+
+#[derive(Deserialize)]
+struct Stamp {
+    time_s: Option<f64>,
+}
+
+pub struct Recorder {
+    w: mcap::Writer<BufWriter<File>>,
+    root: String,
+    schemas: HashMap<Kind, u16>,
+    channels: HashMap<String, u16>,
+    seqs: HashMap<u16, u32>,
+    scene: u16,
+    scenario: Scenario,
+    outlines: Vec<Vec<P2>>,
+    last_flush: Instant,
+    last_task: Option<protocol::TaskKind>,
+    pub trajectories: Trajectories,
+    pub summary: Option<RunSummary>,
+    pub stats: Option<SimStats>,
+    pub frames: u64,
+    pub last_frame_time_s: f64,
+    /// Robots whose newest status says they are done (`arrived`).
+    pub arrived: Vec<bool>,
+    pub rejected: protocol::RejectCounter,
+}
+
+fn ns(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}
+
+impl Recorder {
+    pub fn create(path: &Path, root: &str, scenario: &Scenario) -> Result<Self, Error> {
+        let file = BufWriter::new(File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?);
+        let mut w = mcap::WriteOptions::new().profile("pushswarm").library(concat!("pushswarm ", env!("CARGO_PKG_VERSION"))).create(file)?;
+        let mut meta = BTreeMap::new();
+        meta.insert("json".to_string(), serde_json::to_string(scenario)?);
+        w.write_metadata(&mcap::records::Metadata { name: "scenario".into(), metadata: meta })?;
+        let scene_schema = w.add_schema(scene::SCHEMA_NAME, "jsonschema", &serde_json::to_vec(&scene::schema())?)?;
+        let scene = w.add_channel(scene_schema, scene::TOPIC, "json", &BTreeMap::new())?;
+        let mut r = Self {
+            w,
+            root: root.to_string(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            seqs: HashMap::new(),
+            scene,
+            outlines: scenario.objects.iter().map(|o| o.shape.outline()).collect(),
+            scenario: scenario.clone(),
+            last_flush: Instant::now(),
+            last_task: None,
+            trajectories: Trajectories { robots: vec![Vec::new(); scenario.robots.len()], objects: vec![Vec::new(); scenario.objects.len()] },
+            summary: None,
+            stats: None,
+            frames: 0,
+            last_frame_time_s: 0.0,
+            arrived: vec![false; scenario.robots.len()],
+            rejected: Default::default(),
+        };
+        let stat = serde_json::to_vec(&scene::static_scene(scenario))?;
+        r.write(scene, 0, &stat)?;
+        Ok(r)
+    }
+
+    fn write(&mut self, channel: u16, t: u64, data: &[u8]) -> Result<(), Error> {
+        let seq = self.seqs.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: *seq, log_time: t, publish_time: t };
+        self.w.write_to_known_channel(&header, data)?;
+        Ok(())
+    }
+
+    fn channel(&mut self, key: &str, kind: Kind) -> Result<u16, Error> {
+        if let Some(c) = self.channels.get(key) {
+            return Ok(*c);
+        }
+        let schema_id = match self.schemas.get(&kind) {
+            Some(s) => *s,
+            None => {
+                let id = match schema(kind) {
+                    Some((name, data)) => self.w.add_schema(name, "jsonschema", &data)?,
+                    None => 0,
+                };
+                self.schemas.insert(kind, id);
+                id
+            }
+        };
+        let c = self.w.add_channel(schema_id, key, "json", &BTreeMap::new())?;
+        self.channels.insert(key.to_string(), c);
+        Ok(c)
+    }
+
+    /// Records one message; decodes the ones the scene, plots and progress need.
+    pub fn record(&mut self, key: &str, payload: &[u8]) -> Result<(), Error> {
+        let kind = kind_of(&self.root, key);
+        let t = serde_json::from_slice::<Stamp>(payload).ok().and_then(|s| s.time_s).map_or(ns(self.last_frame_time_s), ns);
+        let ch = self.channel(key, kind)?;
+        self.write(ch, t, payload)?;
+        match kind {
+            Kind::Frame => {
+                if let Some(f) = self.rejected.decode::<WorldFrame>(key, payload) {
+                    self.frames += 1;
+                    self.last_frame_time_s = f.time_s;
+                    for r in &f.robots {
+                        if let Some(tr) = self.trajectories.robots.get_mut(r.id as usize) {
+                            tr.push([r.pose.x, r.pose.y]);
+                        }
+                    }
+                    for o in &f.objects {
+                        if let Some(tr) = self.trajectories.objects.get_mut(o.id as usize) {
+                            tr.push([o.pose.x, o.pose.y, o.pose.theta]);
+                        }
+                    }
+                    let s = serde_json::to_vec(&scene::bodies(&self.scenario, &self.outlines, &f))?;
+                    self.write(self.scene, t, &s)?;
+                }
+            }
+            Kind::Task => {
+                if let Some(task) = self.rejected.decode::<Task>(key, payload) {
+                    if self.last_task.as_ref() != Some(&task.kind) {
+                        if let Some(g) = scene::goals(&task.kind, task.time_s) {
+                            self.write(self.scene, t, &serde_json::to_vec(&g)?)?;
+                        }
+                        self.last_task = Some(task.kind);
+                    }
+                }
+            }
+            Kind::Status => {
+                if let Some(s) = self.rejected.decode::<AgentStatus>(key, payload) {
+                    if let Some(a) = self.arrived.get_mut(s.robot as usize) {
+                        *a = s.state == "arrived";
+                    }
+                }
+            }
+            Kind::Summary => self.summary = self.rejected.decode(key, payload),
+            Kind::SimStats => self.stats = self.rejected.decode(key, payload),
+            _ => {}
+        }
+        if self.last_flush.elapsed() >= Duration::from_secs(1) {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Ends the current chunk and flushes it to disk.
+    pub fn flush(&mut self) -> Result<(), Error> {
+        self.w.flush()?;
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    /// Writes the summary section; the file is complete.
+    pub fn finish(mut self) -> Result<(Trajectories, Option<RunSummary>, Option<SimStats>), Error> {
+        self.w.finish()?;
+        Ok((std::mem::take(&mut self.trajectories), self.summary.take(), self.stats.take()))
+    }
+}
+
+/// Reads the payloads of one topic from an MCAP file, in file order.
+pub fn read_topic(path: &Path, topic_suffix: &str) -> Result<Vec<Vec<u8>>, Error> {
+    let bytes = std::fs::read(path)?;
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes)? {
+        let m = m?;
+        if m.channel.topic.ends_with(topic_suffix) {
+            out.push(m.data.into_owned());
+        }
+    }
+    Ok(out)
+}
