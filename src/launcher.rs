@@ -154,6 +154,8 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
                 .args(&args)
                 .stdin(std::process::Stdio::null())
                 .stdout(std::process::Stdio::null())
+                // Fewer Zenoh threads per process: 20 processes share 2 cores.
+                .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
                 .kill_on_drop(true)
                 .spawn()
                 .map_err(other(&format!("cannot start {name}")))?;

@@ -103,8 +103,12 @@ enum Cmd {
     Schema { dir: PathBuf },
 }
 
+fn runtime_with(workers: usize) -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(workers).enable_all().build().expect("tokio runtime")
+}
+
 fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("tokio runtime")
+    runtime_with(2)
 }
 
 fn bus_opts(b: &Bus) -> BusOptions {
@@ -143,11 +147,12 @@ fn load(path: &std::path::Path, seed: Option<u64>) -> Result<protocol::Scenario,
     protocol::scenario::load_with_seed(path, seed).map_err(fail)
 }
 
+/// A role process: one worker thread is plenty beside Zenoh's own.
 fn role<F, T>(f: F) -> ExitCode
 where
     F: std::future::Future<Output = Result<T, pushswarm::bus::Error>>,
 {
-    match runtime().block_on(f) {
+    match runtime_with(1).block_on(f) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => fail(e),
     }

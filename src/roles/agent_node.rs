@@ -1,16 +1,75 @@
 //! The `agent` role: one robot's behaviour over the bus.
+//!
+//! The behaviour runs inside the frame and task subscribers' callbacks: a frame is
+//! answered on the thread that received it, without a hop through another runtime, which
+//! matters when twenty such processes share two cores.
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
 use agent::Agent;
 use protocol::keys::Keys;
 use protocol::{encode, RejectCounter, Task, WorldFrame};
-use zenoh::Session;
+use std::sync::{Arc, Mutex};
+use zenoh::pubsub::Publisher;
+use zenoh::{Session, Wait};
 
-enum Msg {
-    Frame(String, Vec<u8>),
-    Task(String, Vec<u8>),
-    Summary,
+/// Ticks between two status messages when nothing changes (0.5 s at 20 Hz).
+pub const STATUS_EVERY: u64 = 10;
+
+struct State {
+    agent: Agent,
+    clock: Clock,
+    task: Option<Task>,
+    pending: Option<WorldFrame>,
+    last_state: String,
+    answered: u64,
+    cmd: Publisher<'static>,
+    status: Publisher<'static>,
+    rejects: RejectCounter,
+    error: Option<String>,
+}
+
+impl State {
+    fn on_frame(&mut self, key: &str, bytes: &[u8]) {
+        if let Some(f) = self.rejects.decode::<WorldFrame>(key, bytes) {
+            if self.pending.as_ref().is_none_or(|p| f.seq > p.seq) {
+                self.pending = Some(f);
+            }
+            self.act();
+        }
+    }
+
+    fn on_task(&mut self, key: &str, bytes: &[u8]) {
+        if let Some(t) = self.rejects.decode::<Task>(key, bytes) {
+            if self.task.as_ref().is_none_or(|old| t.seq >= old.seq) {
+                self.task = Some(t);
+            }
+            self.act();
+        }
+    }
+
+    /// Lockstep: frame k is answered under the task valid from tick k (computed by the
+    /// coordinator from frame k − 1), so every run sees the same inputs. Real time: the
+    /// newest frame under the newest task.
+    fn act(&mut self) {
+        let (Some(f), Some(t)) = (&self.pending, &self.task) else { return };
+        if self.clock == Clock::Lockstep && t.seq < f.seq {
+            return;
+        }
+        let (c, st) = self.agent.step(f, t, self.rejects.count());
+        let seq = f.seq;
+        self.pending = None;
+        self.answered += 1;
+        let mut r = self.cmd.put(encode(&c)).wait();
+        // Status goes out when the behaviour's state changes, and every STATUS_EVERY ticks.
+        if r.is_ok() && (st.state != self.last_state || seq % STATUS_EVERY == 0) {
+            r = self.status.put(encode(&st)).wait();
+            self.last_state = st.state;
+        }
+        if let Err(e) = r {
+            self.error.get_or_insert_with(|| format!("cannot publish: {e}"));
+        }
+    }
 }
 
 /// Runs robot `id`'s agent until the run's summary arrives; returns the ticks it answered.
@@ -19,52 +78,43 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     if id as usize >= scenario.robots.len() {
         return Err(format!("robot {id} is not in scenario {:?}, which has {} robots", scenario.name, scenario.robots.len()).into());
     }
-    let mut agent = Agent::new(id, &scenario);
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    let _frames = bus::forward(&s, keys.frame(), tx.clone(), Msg::Frame).await?;
-    let _tasks = bus::forward(&s, keys.task(), tx.clone(), Msg::Task).await?;
-    let _summary = bus::forward(&s, keys.summary(), tx, |_, _| Msg::Summary).await?;
-    let cmd = bus::publisher(&s, keys.cmd(id)).await?;
-    let status = bus::publisher(&s, keys.status(id)).await?;
+    let state = Arc::new(Mutex::new(State {
+        agent: Agent::new(id, &scenario),
+        clock,
+        task: None,
+        pending: None,
+        last_state: String::new(),
+        answered: 0,
+        cmd: bus::publisher(&s, keys.cmd(id)).await?,
+        status: bus::publisher(&s, keys.status(id)).await?,
+        rejects: RejectCounter::default(),
+        error: None,
+    }));
+    let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel::<()>();
+    let st = state.clone();
+    let _frames = s
+        .declare_subscriber(keys.frame())
+        .callback(move |sample| {
+            if let Ok(mut g) = st.lock() {
+                g.on_frame(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await?;
+    let st = state.clone();
+    let _tasks = s
+        .declare_subscriber(keys.task())
+        .callback(move |sample| {
+            if let Ok(mut g) = st.lock() {
+                g.on_task(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await?;
+    let _summary = bus::forward(&s, keys.summary(), done_tx, |_, _| ()).await?;
     let _alive = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
-
-    let rejects = RejectCounter::default();
-    let mut task: Option<Task> = None;
-    let mut pending: Option<WorldFrame> = None;
-    let mut answered = 0u64;
-    'run: while let Some(first) = rx.recv().await {
-        // Take everything queued, so a real-time agent acts on the newest frame.
-        let mut next = Some(first);
-        while let Some(m) = next.take().or_else(|| rx.try_recv().ok()) {
-            match m {
-                Msg::Frame(k, b) => {
-                    if let Some(f) = rejects.decode::<WorldFrame>(&k, &b) {
-                        if pending.as_ref().is_none_or(|p| f.seq > p.seq) {
-                            pending = Some(f);
-                        }
-                    }
-                }
-                Msg::Task(k, b) => {
-                    if let Some(t) = rejects.decode::<Task>(&k, &b) {
-                        if task.as_ref().is_none_or(|old| t.seq >= old.seq) {
-                            task = Some(t);
-                        }
-                    }
-                }
-                Msg::Summary => break 'run,
-            }
-        }
-        // Lockstep: frame k is answered under the task valid from tick k (computed by the
-        // coordinator from frame k − 1), so every run sees the same inputs.
-        if let (Some(f), Some(t)) = (&pending, &task) {
-            if clock == Clock::Realtime || t.seq >= f.seq {
-                let (c, st) = agent.step(f, t, rejects.count());
-                cmd.put(encode(&c)).await?;
-                status.put(encode(&st)).await?;
-                pending = None;
-                answered += 1;
-            }
-        }
+    done_rx.recv().await;
+    let g = state.lock().map_err(|_| "agent state poisoned")?;
+    match &g.error {
+        Some(e) => Err(e.clone().into()),
+        None => Ok(g.answered),
     }
-    Ok(answered)
 }

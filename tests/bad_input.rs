@@ -1,0 +1,64 @@
+//! Bad input gets a clear error and a non-zero exit, never a panic or a hang; bad
+//! messages on the bus are rejected and counted while the run goes on.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_pushswarm")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs `pushswarm run FILE` and returns (exit code, stderr).
+fn run_file(path: &Path, out: &Path) -> (i32, String) {
+    let o = Command::new(exe()).args(["run", path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]).output().unwrap();
+    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+const BASE: &str = "name = \"bad\"\n[arena]\nx = [-1.0, 1.0]\ny = [-1.0, 1.0]\n[task]\nmode = \"goto\"\n[[robots]]\npose = [0.0, 0.0, 0.0]\ngoal = [0.5, 0.0]\n";
+
+#[test]
+fn bad_scenarios_are_named_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let (code, err) = run_file(&tmp.path().join("missing.toml"), &out);
+    assert_eq!(code, 2);
+    assert!(err.contains("missing.toml") && err.contains("cannot read"), "{err}");
+
+    let cases = [
+        ("field.toml", BASE.replace("x = [-1.0, 1.0]", "x = [-1.0, \"one\"]"), "field.toml:3: field `arena.x`"),
+        ("zero.toml", BASE.split("[[robots]]").next().unwrap().to_string(), "no robots"),
+        ("overlap.toml", format!("{BASE}[[robots]]\npose = [0.03, 0.0]\ngoal = [-0.5, 0.0]\n"), "overlaps robot 0"),
+        ("obstacle.toml", format!("{BASE}[[obstacles]]\nkind = \"box\"\ncenter = [0.0, 0.05]\nsize = [0.2, 0.2]\n"), "inside obstacle 0"),
+        ("goal.toml", BASE.replace("goal = [0.5, 0.0]", "goal = [5.0, 0.0]"), "outside the arena"),
+        ("unknown.toml", BASE.replace("[task]", "[task]\nspeed = 3"), "unknown field `speed`"),
+    ];
+    for (name, text, want) in cases {
+        let p = write(tmp.path(), name, &text);
+        let (code, err) = run_file(&p, &out);
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains(&want), "{name}: expected {want:?} in {err:?}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn an_impossible_goto_fails_at_the_time_limit() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The goal is behind a wall that closes the arena's right half: time runs out.
+    let text = BASE.replace("[task]", "[time]\nlimit_s = 3.0\n[[obstacles]]\nkind = \"box\"\ncenter = [0.25, 0.0]\nsize = [0.05, 2.0]\n[task]");
+    let p = write(tmp.path(), "blocked.toml", &text);
+    let start = std::time::Instant::now();
+    let (code, err) = run_file(&p, &tmp.path().join("out"));
+    assert_eq!(code, 1, "task failure exits 1: {err}");
+    assert!(start.elapsed() < Duration::from_secs(60));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(tmp.path().join("out/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["success"], false);
+    assert!(summary["reason"].as_str().unwrap().contains("time limit"));
+}

@@ -1,0 +1,64 @@
+//! Whole scenarios in one process, every role with its own Zenoh session over a real
+//! router on loopback, lockstep.
+
+use pushswarm::recorder::read_topic;
+use pushswarm::{run, RunOptions};
+use std::path::{Path, PathBuf};
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
+}
+
+async fn run_in(dir: &Path, name: &str, in_process: bool) -> pushswarm::RunOutcome {
+    run(RunOptions {
+        scenario: scenario(name),
+        out: Some(dir.to_path_buf()),
+        in_process,
+        exe: Some(PathBuf::from(env!("CARGO_BIN_EXE_pushswarm"))),
+        ..Default::default()
+    })
+    .await
+    .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn eight_agents_reach_their_goals_deterministically() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = run_in(&tmp.path().join("a"), "goto-8.toml", true).await;
+    assert!(a.summary.success, "{:?}", a.summary);
+    assert_eq!(a.summary.robots, 8);
+    assert_eq!(a.summary.processes, 1);
+    assert!(a.summary.targets.iter().all(|t| t.reached_at_s.is_some()));
+    let err = a.summary.metrics["final_position_error_max_m"].as_f64().unwrap();
+    assert!(err <= 0.02, "final error {err}");
+    // Every tick was answered by every agent: no lockstep timeouts.
+    let stats = a.stats.clone().unwrap();
+    assert_eq!(stats.lockstep_timeouts, 0);
+    assert_eq!(stats.rejected_messages, 0);
+
+    let b = run_in(&tmp.path().join("b"), "goto-8.toml", true).await;
+    let fa = read_topic(&a.out_dir.join("run.mcap"), "/frame").unwrap();
+    let fb = read_topic(&b.out_dir.join("run.mcap"), "/frame").unwrap();
+    assert_eq!(fa.len() as u64, a.summary.ticks + 1, "one frame per tick, 0..=ticks");
+    assert!(fa == fb, "frame payloads differ between two runs");
+    assert_eq!(a.summary.ticks, b.summary.ticks);
+
+    // The outputs are there: summary, plot, and a Foxglove scene channel.
+    assert!(a.out_dir.join("summary.json").exists());
+    let svg = std::fs::read_to_string(a.out_dir.join("trajectories.svg")).unwrap();
+    assert!(svg.contains("<svg"));
+    let scene = read_topic(&a.out_dir.join("run.mcap"), "/scene").unwrap();
+    assert!(scene.len() > fa.len(), "a scene update per frame plus the static scene");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_process_per_robot_gives_the_same_frames_as_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let multi = run_in(&tmp.path().join("multi"), "goto-8.toml", false).await;
+    assert!(multi.summary.success, "{:?}", multi.summary);
+    assert_eq!(multi.summary.processes, 11, "launcher + coordinator + simulator + 8 agents");
+    let single = run_in(&tmp.path().join("single"), "goto-8.toml", true).await;
+    let fm = read_topic(&multi.out_dir.join("run.mcap"), "/frame").unwrap();
+    let fs = read_topic(&single.out_dir.join("run.mcap"), "/frame").unwrap();
+    assert!(fm == fs, "multi-process and in-process frames differ");
+}
