@@ -12,12 +12,18 @@ pub fn grid_scenario(n: usize) -> String {
     let side = (n as f64).sqrt().ceil() as usize;
     let spacing = 0.12;
     let half = side as f64 * spacing / 2.0 + 0.2;
-    let mut s = format!("name = \"grid-{n}\"\n[arena]\nx = [{}, {}]\ny = [{}, {}]\n[task]\nmode = \"goto\"\n", -half, half, -half, half);
+    let mut s = format!(
+        "name = \"grid-{n}\"\n[arena]\nx = [{}, {}]\ny = [{}, {}]\n[task]\nmode = \"goto\"\n",
+        -half, half, -half, half
+    );
     for i in 0..n {
         let (r, c) = (i / side, i % side);
         let x = -half + 0.2 + spacing * (c as f64 + 0.5);
         let y = -half + 0.2 + spacing * (r as f64 + 0.5);
-        s += &format!("[[robots]]\npose = [{x}, {y}, {}]\ngoal = [{x}, {y}]\n", (i as f64 * 0.7) % 6.28);
+        s += &format!(
+            "[[robots]]\npose = [{x}, {y}, {}]\ngoal = [{x}, {y}]\n",
+            (i as f64 * 0.7) % std::f64::consts::TAU
+        );
     }
     s
 }
@@ -46,13 +52,29 @@ pub fn plant_tick_ms(n: usize, ticks: usize) -> f64 {
 
 /// Lockstep figures of a whole run: (ticks/s, real-time factor, round trip median ms,
 /// round trip p99 ms), medians over `repeats` runs.
-pub async fn lockstep(scenario: &Path, in_process: bool, repeats: usize, exe: Option<PathBuf>, tmp: &Path) -> Result<[f64; 4], String> {
+pub async fn lockstep(
+    scenario: &Path,
+    in_process: bool,
+    repeats: usize,
+    exe: Option<PathBuf>,
+    tmp: &Path,
+) -> Result<[f64; 4], String> {
     let mut rows = Vec::new();
     for i in 0..repeats {
-        let out = tmp.join(format!("{}-{}-{i}", if in_process { "inproc" } else { "multiproc" }, scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("run")));
-        let o = launcher::run(RunOptions { scenario: scenario.to_path_buf(), out: Some(out), in_process, exe: exe.clone(), ..Default::default() })
-            .await
-            .map_err(|e| e.to_string())?;
+        let out = tmp.join(format!(
+            "{}-{}-{i}",
+            if in_process { "inproc" } else { "multiproc" },
+            scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("run")
+        ));
+        let o = launcher::run(RunOptions {
+            scenario: scenario.to_path_buf(),
+            out: Some(out),
+            in_process,
+            exe: exe.clone(),
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| e.to_string())?;
         let s = o.stats.ok_or("no simulator stats")?;
         if !o.summary.success {
             return Err(format!("benchmark run failed: {}", o.summary.reason));
@@ -68,7 +90,10 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
     let mut out = String::from("| benchmark | median |\n|---|---|\n");
     for &(n, ticks) in &[(20usize, 200usize), (100, 100), (1000, if quick { 10 } else { 30 })] {
         let ms = plant_tick_ms(n, ticks);
-        out += &format!("| plant tick (10 substeps of 5 ms), {n} robots | {ms:.3} ms ({:.1} µs per robot) |\n", ms * 1e3 / n as f64);
+        out += &format!(
+            "| plant tick (10 substeps of 5 ms), {n} robots | {ms:.3} ms ({:.1} µs per robot) |\n",
+            ms * 1e3 / n as f64
+        );
         eprintln!("plant {n}: {ms:.3} ms");
     }
     let tmp = std::env::temp_dir().join(format!("pushswarm-bench-{}", std::process::id()));
@@ -76,7 +101,8 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
     let repeats = if quick { 1 } else { 3 };
     for in_process in [true, false] {
         let [tps, rtf, rtt, p99] = lockstep(&goto20, in_process, repeats, None, &tmp).await?;
-        let how = if in_process { "in-process (1 OS process, 23 Zenoh sessions)" } else { "multi-process (23 OS processes)" };
+        let how =
+            if in_process { "in-process (1 OS process, 23 Zenoh sessions)" } else { "multi-process (23 OS processes)" };
         out += &format!("| goto-20 lockstep, {how}: ticks/s | {tps:.0} |\n");
         out += &format!("| goto-20 lockstep, {how}: real-time factor | {rtf:.1}x |\n");
         out += &format!("| goto-20 lockstep, {how}: frame → all 20 commands | {rtt:.2} ms (p99 {p99:.2} ms) |\n");

@@ -20,7 +20,7 @@ pub async fn router(opts: &BusOptions) -> Result<Session, Error> {
 
 /// A publisher for lockstep traffic: reliable, never dropped, sent without batching delay.
 pub async fn publisher(s: &Session, key: String) -> Result<zenoh::pubsub::Publisher<'static>, Error> {
-    Ok(s.declare_publisher(key).congestion_control(CongestionControl::Block).express(true).await?)
+    s.declare_publisher(key).congestion_control(CongestionControl::Block).express(true).await
 }
 
 /// Forwards every sample on `key` as `(key, payload)` into `tx`.
@@ -30,11 +30,11 @@ pub async fn forward<T: Send + 'static>(
     tx: UnboundedSender<T>,
     wrap: fn(String, Vec<u8>) -> T,
 ) -> Result<zenoh::pubsub::Subscriber<()>, Error> {
-    Ok(s.declare_subscriber(key)
+    s.declare_subscriber(key)
         .callback(move |sample| {
             let _ = tx.send(wrap(sample.key_expr().as_str().to_string(), sample.payload().to_bytes().into_owned()));
         })
-        .await?)
+        .await
 }
 
 /// Forwards liveliness changes under `key` as `(key, alive)`, including tokens already up.
@@ -44,13 +44,13 @@ pub async fn forward_liveliness<T: Send + 'static>(
     tx: UnboundedSender<T>,
     wrap: fn(String, bool) -> T,
 ) -> Result<zenoh::pubsub::Subscriber<()>, Error> {
-    Ok(s.liveliness()
+    s.liveliness()
         .declare_subscriber(key)
         .history(true)
         .callback(move |sample| {
             let _ = tx.send(wrap(sample.key_expr().as_str().to_string(), sample.kind() == SampleKind::Put));
         })
-        .await?)
+        .await
 }
 
 /// Asks the run's coordinator for the scenario, retrying until `patience` runs out.
@@ -61,7 +61,8 @@ pub async fn fetch_scenario(s: &Session, key: &str, patience: Duration) -> Resul
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(sample) = reply.result() {
                 let bytes = sample.payload().to_bytes();
-                return serde_json::from_slice(&bytes).map_err(|e| format!("scenario from {key} does not decode: {e}").into());
+                return serde_json::from_slice(&bytes)
+                    .map_err(|e| format!("scenario from {key} does not decode: {e}").into());
             }
         }
         if tokio::time::Instant::now() > deadline {

@@ -81,7 +81,8 @@ fn unix_ms() -> u128 {
 }
 
 fn run_name(name: &str) -> String {
-    let clean: String = name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+    let clean: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
     format!("{clean}-{}-{}", std::process::id(), unix_ms() % 1_000_000_000)
 }
 
@@ -123,7 +124,9 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     let router = bus::router(&bus_opts).await.map_err(other("router"))?;
     let rec_session = bus::client(&bus_opts).await.map_err(other("recorder session"))?;
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
-    let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample).await.map_err(other("recorder subscription"))?;
+    let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample)
+        .await
+        .map_err(other("recorder subscription"))?;
     let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
 
     let n = sc.robots.len();
@@ -142,8 +145,14 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
         let seed = sc.seed.to_string();
         let file = scenario_copy.display().to_string();
         let mut specs: Vec<(String, Vec<String>)> = vec![
-            ("coordinator".into(), ["coordinator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect()),
-            ("simulator".into(), ["simulator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect()),
+            (
+                "coordinator".into(),
+                ["coordinator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect(),
+            ),
+            (
+                "simulator".into(),
+                ["simulator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect(),
+            ),
         ];
         for i in 0..n {
             specs.push((format!("agent {i}"), vec!["agent".into(), "--id".into(), i.to_string()]));
@@ -155,7 +164,10 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
                 .stdin(std::process::Stdio::null())
                 .stdout(std::process::Stdio::null())
                 // Fewer Zenoh threads per process: 20 processes share 2 cores.
-                .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
+                .env(
+                    "ZENOH_RUNTIME",
+                    std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()),
+                )
                 .kill_on_drop(true)
                 .spawn()
                 .map_err(other(&format!("cannot start {name}")))?;
@@ -175,7 +187,11 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     drop(tx);
 
     let bar = if opts.progress { ProgressBar::new(sc.time.max_ticks()) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} ticks  {msg}").map_err(other("progress"))?.progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} ticks  {msg}")
+            .map_err(other("progress"))?
+            .progress_chars("=> "),
+    );
 
     // Generous wall-clock bound: start-up, plus every tick waiting out its timeout in the
     // worst case would be far more; a hung run is caught by the roles' own timeouts.
@@ -212,7 +228,11 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
                         bar.set_position(recorder.frames);
                         let el = first_frame.map_or(0.0, |t| t.elapsed().as_secs_f64()).max(1e-6);
                         let at_goal = recorder.arrived.iter().filter(|a| **a).count();
-                        bar.set_message(format!("t = {:.1} s, {:.0} ticks/s, {at_goal}/{n} at goal", recorder.last_frame_time_s, recorder.frames as f64 / el));
+                        bar.set_message(format!(
+                            "t = {:.1} s, {:.0} ticks/s, {at_goal}/{n} at goal",
+                            recorder.last_frame_time_s,
+                            recorder.frames as f64 / el
+                        ));
                     }
                 }
                 if recorder.summary.is_some() && summary_at.is_none() {
@@ -262,20 +282,40 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     Ok(RunOutcome { summary, out_dir: out, stats })
 }
 
-async fn spawn_in_process(sc: &Scenario, keys: &Keys, bus_opts: &BusOptions, clock: Clock, tx: &mpsc::UnboundedSender<Event>) -> Result<(), LaunchError> {
+async fn spawn_in_process(
+    sc: &Scenario,
+    keys: &Keys,
+    bus_opts: &BusOptions,
+    clock: Clock,
+    tx: &mpsc::UnboundedSender<Event>,
+) -> Result<(), LaunchError> {
     let report = |tx: &mpsc::UnboundedSender<Event>, name: String, r: Result<(), String>| {
         let _ = tx.send(Event::RoleEnded(name, r));
     };
     let s = bus::client(bus_opts).await.map_err(other("coordinator session"))?;
     let (k, scn, t) = (keys.clone(), sc.clone(), tx.clone());
-    tokio::spawn(async move { report(&t, "coordinator".into(), coordinator_node::run(s, k, scn).await.map(|_| ()).map_err(|e| e.to_string())) });
+    tokio::spawn(async move {
+        report(&t, "coordinator".into(), coordinator_node::run(s, k, scn).await.map(|_| ()).map_err(|e| e.to_string()))
+    });
     let s = bus::client(bus_opts).await.map_err(other("simulator session"))?;
     let (k, scn, t) = (keys.clone(), sc.clone(), tx.clone());
-    tokio::spawn(async move { report(&t, "simulator".into(), simulator_node::run(s, k, scn, clock).await.map(|_| ()).map_err(|e| e.to_string())) });
+    tokio::spawn(async move {
+        report(
+            &t,
+            "simulator".into(),
+            simulator_node::run(s, k, scn, clock).await.map(|_| ()).map_err(|e| e.to_string()),
+        )
+    });
     for i in 0..sc.robots.len() as u32 {
         let s = bus::client(bus_opts).await.map_err(other("agent session"))?;
         let (k, t) = (keys.clone(), tx.clone());
-        tokio::spawn(async move { report(&t, format!("agent {i}"), agent_node::run(s, k, i, clock).await.map(|_| ()).map_err(|e| e.to_string())) });
+        tokio::spawn(async move {
+            report(
+                &t,
+                format!("agent {i}"),
+                agent_node::run(s, k, i, clock).await.map(|_| ()).map_err(|e| e.to_string()),
+            )
+        });
     }
     Ok(())
 }
@@ -293,7 +333,14 @@ pub fn table(o: &RunOutcome) -> String {
     row(&mut t, "robots", format!("{} in {} OS processes", s.robots, s.processes));
     if let Some(st) = &o.stats {
         row(&mut t, "speed", format!("{:.0} ticks/s, {:.1}x real time", st.ticks_per_s, st.real_time_factor));
-        row(&mut t, "round trip", format!("median {:.2} ms, p99 {:.2} ms (frame -> every command)", st.round_trip_median_ms, st.round_trip_p99_ms));
+        row(
+            &mut t,
+            "round trip",
+            format!(
+                "median {:.2} ms, p99 {:.2} ms (frame -> every command)",
+                st.round_trip_median_ms, st.round_trip_p99_ms
+            ),
+        );
     }
     if let Some(e) = s.metrics.get("final_position_error_max_m").and_then(|v| v.as_f64()) {
         row(&mut t, "final error", format!("max {:.4} m", e));

@@ -160,17 +160,33 @@ where
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().cmd {
-        Cmd::Run { scenario, out, seed, in_process, realtime, listen, zenoh_config } => {
-            run_scenario(RunOptions { scenario, out, seed, in_process, realtime, listen, zenoh_config, progress: true, exe: None })
-        }
+        Cmd::Run { scenario, out, seed, in_process, realtime, listen, zenoh_config } => run_scenario(RunOptions {
+            scenario,
+            out,
+            seed,
+            in_process,
+            realtime,
+            listen,
+            zenoh_config,
+            progress: true,
+            exe: None,
+        }),
         Cmd::Demo { out, in_process } => {
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("demo-{}", std::process::id())));
             match launcher::write_demo(&out) {
-                Ok(path) => run_scenario(RunOptions { scenario: path, out: Some(out), in_process, progress: true, ..Default::default() }),
+                Ok(path) => run_scenario(RunOptions {
+                    scenario: path,
+                    out: Some(out),
+                    in_process,
+                    progress: true,
+                    ..Default::default()
+                }),
                 Err(e) => fail(e),
             }
         }
@@ -196,7 +212,8 @@ fn main() -> ExitCode {
             Err(c) => c,
         },
         Cmd::Router { listen, zenoh_config } => role(async {
-            let _r = pushswarm::bus::router(&BusOptions { endpoints: listen.clone(), config_file: zenoh_config }).await?;
+            let _r =
+                pushswarm::bus::router(&BusOptions { endpoints: listen.clone(), config_file: zenoh_config }).await?;
             eprintln!("router listening on {listen:?}; Ctrl-C stops it");
             tokio::signal::ctrl_c().await?;
             Ok(())

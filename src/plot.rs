@@ -34,7 +34,8 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
         let out = o.shape.outline();
         let path = tr.objects.get(i).cloned().unwrap_or_default();
         let draw = |pose: [f64; 3], alpha: f64, chart: &mut ChartContext<_, _>| -> Result<(), Error> {
-            let mut pts: Vec<(f64, f64)> = transform(&out, pose[0], pose[1], pose[2]).iter().map(|p| (p[0], p[1])).collect();
+            let mut pts: Vec<(f64, f64)> =
+                transform(&out, pose[0], pose[1], pose[2]).iter().map(|p| (p[0], p[1])).collect();
             pts.push(pts[0]);
             chart.draw_series(std::iter::once(PathElement::new(pts, RED.mix(alpha).stroke_width(2))))?;
             Ok(())
@@ -43,12 +44,18 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
         if let Some(last) = path.last() {
             draw(*last, 1.0, &mut chart)?;
         }
-        chart.draw_series(std::iter::once(PathElement::new(path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(), RED.stroke_width(1))))?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(),
+            RED.stroke_width(1),
+        )))?;
     }
     for (i, r) in sc.robots.iter().enumerate() {
         let c = Palette99::pick(i).to_rgba();
         let path = tr.robots.get(i).cloned().unwrap_or_default();
-        chart.draw_series(std::iter::once(PathElement::new(path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(), c.stroke_width(2))))?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(),
+            c.stroke_width(2),
+        )))?;
         chart.draw_series(std::iter::once(Circle::new((r.pose[0], r.pose[1]), 4, c.stroke_width(1))))?;
         if let Some(p) = path.last() {
             chart.draw_series(std::iter::once(Circle::new((p[0], p[1]), 4, c.filled())))?;

@@ -103,7 +103,10 @@ fn ns(t: f64) -> u64 {
 impl Recorder {
     pub fn create(path: &Path, root: &str, scenario: &Scenario) -> Result<Self, Error> {
         let file = BufWriter::new(File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?);
-        let mut w = mcap::WriteOptions::new().profile("pushswarm").library(concat!("pushswarm ", env!("CARGO_PKG_VERSION"))).create(file)?;
+        let mut w = mcap::WriteOptions::new()
+            .profile("pushswarm")
+            .library(concat!("pushswarm ", env!("CARGO_PKG_VERSION")))
+            .create(file)?;
         let mut meta = BTreeMap::new();
         meta.insert("json".to_string(), serde_json::to_string(scenario)?);
         w.write_metadata(&mcap::records::Metadata { name: "scenario".into(), metadata: meta })?;
@@ -120,7 +123,10 @@ impl Recorder {
             scenario: scenario.clone(),
             last_flush: Instant::now(),
             last_task: None,
-            trajectories: Trajectories { robots: vec![Vec::new(); scenario.robots.len()], objects: vec![Vec::new(); scenario.objects.len()] },
+            trajectories: Trajectories {
+                robots: vec![Vec::new(); scenario.robots.len()],
+                objects: vec![Vec::new(); scenario.objects.len()],
+            },
             summary: None,
             stats: None,
             frames: 0,
@@ -164,7 +170,8 @@ impl Recorder {
     /// Records one message; decodes the ones the scene, plots and progress need.
     pub fn record(&mut self, key: &str, payload: &[u8]) -> Result<(), Error> {
         let kind = kind_of(&self.root, key);
-        let t = serde_json::from_slice::<Stamp>(payload).ok().and_then(|s| s.time_s).map_or(ns(self.last_frame_time_s), ns);
+        let t =
+            serde_json::from_slice::<Stamp>(payload).ok().and_then(|s| s.time_s).map_or(ns(self.last_frame_time_s), ns);
         let ch = self.channel(key, kind)?;
         self.write(ch, t, payload)?;
         match kind {

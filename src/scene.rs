@@ -94,7 +94,10 @@ pub fn static_scene(sc: &Scenario) -> Value {
 pub fn goals(kind: &TaskKind, t: f64) -> Option<Value> {
     let TaskKind::Goto { goals, tolerance_m, .. } = kind else { return None };
     let ring = mechanics::shapes::regular_polygon(16, *tolerance_m);
-    let lines: Vec<Value> = goals.iter().map(|g| line_loop(&transform(&ring, g.x, g.y, 0.0), 0.001, rgba(0.1, 0.7, 0.2, 1.0), 0.004)).collect();
+    let lines: Vec<Value> = goals
+        .iter()
+        .map(|g| line_loop(&transform(&ring, g.x, g.y, 0.0), 0.001, rgba(0.1, 0.7, 0.2, 1.0), 0.004))
+        .collect();
     Some(json!({"deletions": [], "entities": [entity("goals", t, json!({"lines": lines}))]}))
 }
 
@@ -130,7 +133,12 @@ pub fn bodies(sc: &Scenario, outlines: &[Vec<P2>], f: &WorldFrame) -> Value {
     for o in &f.objects {
         if let Some(out) = outlines.get(o.id as usize) {
             let h = sc.objects.get(o.id as usize).map_or(0.05, |s| s.height);
-            lines.push(line_loop(&transform(out, o.pose.x, o.pose.y, o.pose.theta), h, rgba(0.85, 0.2, 0.2, 1.0), 0.008));
+            lines.push(line_loop(
+                &transform(out, o.pose.x, o.pose.y, o.pose.theta),
+                h,
+                rgba(0.85, 0.2, 0.2, 1.0),
+                0.008,
+            ));
         }
     }
     json!({"deletions": [], "entities": [

@@ -17,7 +17,10 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 /// Runs `pushswarm run FILE` and returns (exit code, stderr).
 fn run_file(path: &Path, out: &Path) -> (i32, String) {
-    let o = Command::new(exe()).args(["run", path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]).output().unwrap();
+    let o = Command::new(exe())
+        .args(["run", path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"])
+        .output()
+        .unwrap();
     (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
@@ -35,7 +38,11 @@ fn bad_scenarios_are_named_errors() {
         ("field.toml", BASE.replace("x = [-1.0, 1.0]", "x = [-1.0, \"one\"]"), "field.toml:3: field `arena.x`"),
         ("zero.toml", BASE.split("[[robots]]").next().unwrap().to_string(), "no robots"),
         ("overlap.toml", format!("{BASE}[[robots]]\npose = [0.03, 0.0]\ngoal = [-0.5, 0.0]\n"), "overlaps robot 0"),
-        ("obstacle.toml", format!("{BASE}[[obstacles]]\nkind = \"box\"\ncenter = [0.0, 0.05]\nsize = [0.2, 0.2]\n"), "inside obstacle 0"),
+        (
+            "obstacle.toml",
+            format!("{BASE}[[obstacles]]\nkind = \"box\"\ncenter = [0.0, 0.05]\nsize = [0.2, 0.2]\n"),
+            "inside obstacle 0",
+        ),
         ("goal.toml", BASE.replace("goal = [0.5, 0.0]", "goal = [5.0, 0.0]"), "outside the arena"),
         ("unknown.toml", BASE.replace("[task]", "[task]\nspeed = 3"), "unknown field `speed`"),
     ];
@@ -43,7 +50,7 @@ fn bad_scenarios_are_named_errors() {
         let p = write(tmp.path(), name, &text);
         let (code, err) = run_file(&p, &out);
         assert_eq!(code, 2, "{name}: {err}");
-        assert!(err.contains(&want), "{name}: expected {want:?} in {err:?}");
+        assert!(err.contains(want), "{name}: expected {want:?} in {err:?}");
         assert!(!err.contains("panicked"), "{name}: {err}");
     }
 }
@@ -52,13 +59,17 @@ fn bad_scenarios_are_named_errors() {
 fn an_impossible_goto_fails_at_the_time_limit() {
     let tmp = tempfile::tempdir().unwrap();
     // The goal is behind a wall that closes the arena's right half: time runs out.
-    let text = BASE.replace("[task]", "[time]\nlimit_s = 3.0\n[[obstacles]]\nkind = \"box\"\ncenter = [0.25, 0.0]\nsize = [0.05, 2.0]\n[task]");
+    let text = BASE.replace(
+        "[task]",
+        "[time]\nlimit_s = 3.0\n[[obstacles]]\nkind = \"box\"\ncenter = [0.25, 0.0]\nsize = [0.05, 2.0]\n[task]",
+    );
     let p = write(tmp.path(), "blocked.toml", &text);
     let start = std::time::Instant::now();
     let (code, err) = run_file(&p, &tmp.path().join("out"));
     assert_eq!(code, 1, "task failure exits 1: {err}");
     assert!(start.elapsed() < Duration::from_secs(60));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(tmp.path().join("out/summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("out/summary.json")).unwrap()).unwrap();
     assert_eq!(summary["success"], false);
     assert!(summary["reason"].as_str().unwrap().contains("time limit"));
 }

@@ -8,7 +8,8 @@ use std::time::Duration;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn malformed_messages_do_not_stop_a_run() {
-    let sc = protocol::scenario::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/goto-1.toml")).unwrap();
+    let sc = protocol::scenario::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/goto-1.toml"))
+        .unwrap();
     let ep = pushswarm::launcher::free_loopback_endpoint().unwrap();
     let opts = BusOptions::loopback(&ep);
     let _router = bus::router(&opts).await.unwrap();
@@ -23,7 +24,12 @@ async fn malformed_messages_do_not_stop_a_run() {
 
     // A vandal publishes junk on the keys every role listens to.
     let vandal = bus::client(&opts).await.unwrap();
-    let junk: [&[u8]; 4] = [b"\xff\xfe", b"{\"seq\": 1}", b"[1,2,3]", br#"{"seq":0,"time_s":0,"robot":0,"left_rad_s":"NaN","right_rad_s":1}"#];
+    let junk: [&[u8]; 4] = [
+        b"\xff\xfe",
+        b"{\"seq\": 1}",
+        b"[1,2,3]",
+        br#"{"seq":0,"time_s":0,"robot":0,"left_rad_s":"NaN","right_rad_s":1}"#,
+    ];
     for _ in 0..5 {
         for j in junk {
             for k in [keys.frame(), keys.cmd(0), keys.task()] {

@@ -25,7 +25,12 @@ pub fn quantize(rad_s: f64, steps_per_rev: u32) -> f64 {
 impl Agent {
     pub fn new(id: u32, scenario: &Scenario) -> Self {
         let drive = scenario.robot_model.diff_drive();
-        Self { id, drive, steps_per_rev: scenario.robot_model.steps_per_rev, goto: Goto::new(scenario.controller.goto.clone(), drive) }
+        Self {
+            id,
+            drive,
+            steps_per_rev: scenario.robot_model.steps_per_rev,
+            goto: Goto::new(scenario.controller.goto.clone(), drive),
+        }
     }
 
     pub fn id(&self) -> u32 {
@@ -36,13 +41,15 @@ impl Agent {
     pub fn step(&mut self, frame: &WorldFrame, task: &Task, rejected: u64) -> (WheelCommand, AgentStatus) {
         let me = frame.robot(self.id);
         let (wheels, behaviour, state, distance) = match (&task.kind, me) {
-            (TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad }, Some(me)) => match goals.iter().find(|g| g.robot == self.id) {
-                Some(goal) => {
-                    let out = self.goto.step(&me.pose, goal, *tolerance_m, *heading_tolerance_rad);
-                    (out.wheels, "goto", out.state.as_str(), Some(out.distance))
+            (TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad }, Some(me)) => {
+                match goals.iter().find(|g| g.robot == self.id) {
+                    Some(goal) => {
+                        let out = self.goto.step(&me.pose, goal, *tolerance_m, *heading_tolerance_rad);
+                        (out.wheels, "goto", out.state.as_str(), Some(out.distance))
+                    }
+                    None => ((0.0, 0.0), "goto", "no_goal", None),
                 }
-                None => ((0.0, 0.0), "goto", "no_goal", None),
-            },
+            }
             (_, None) => ((0.0, 0.0), "idle", "not_in_frame", None),
             (TaskKind::Idle, _) => ((0.0, 0.0), "idle", "idle", None),
             (TaskKind::Done, _) => ((0.0, 0.0), "idle", "done", None),

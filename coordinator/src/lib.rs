@@ -56,7 +56,9 @@ impl Coordinator {
             .robots
             .iter()
             .map(|r| match (frame.robot(r.id), r.goal) {
-                (Some(s), Some(g)) => ((s.pose.x - g.x).hypot(s.pose.y - g.y), g.theta.map(|t| wrap_angle(s.pose.theta - t).abs())),
+                (Some(s), Some(g)) => {
+                    ((s.pose.x - g.x).hypot(s.pose.y - g.y), g.theta.map(|t| wrap_angle(s.pose.theta - t).abs()))
+                }
                 _ => (f64::INFINITY, None),
             })
             .collect()
@@ -81,13 +83,20 @@ impl Coordinator {
         if !(all || out_of_time) {
             return CoordinatorStep { task: Task { kind: self.kind(), ..next }, summary: None };
         }
-        let reason = if all { "every robot at its goal".to_string() } else { format!("time limit {} s", self.sc.time.limit_s) };
+        let reason =
+            if all { "every robot at its goal".to_string() } else { format!("time limit {} s", self.sc.time.limit_s) };
         let summary = self.summarize(frame, all, reason, &errors);
         self.summary = Some(summary.clone());
         CoordinatorStep { task: next, summary: Some(summary) }
     }
 
-    fn summarize(&self, frame: &WorldFrame, success: bool, reason: String, errors: &[(f64, Option<f64>)]) -> RunSummary {
+    fn summarize(
+        &self,
+        frame: &WorldFrame,
+        success: bool,
+        reason: String,
+        errors: &[(f64, Option<f64>)],
+    ) -> RunSummary {
         let d: Vec<f64> = errors.iter().map(|e| e.0).collect();
         let mut metrics = Map::new();
         let max = d.iter().cloned().fold(0.0, f64::max);
@@ -102,7 +111,10 @@ impl Coordinator {
         if !times.is_empty() {
             metrics.insert("mean_time_to_goal_s".into(), json!(times.iter().sum::<f64>() / times.len() as f64));
         }
-        metrics.insert("robots_at_goal".into(), Value::from(errors.len() - self.reached.iter().filter(|r| r.is_none()).count()));
+        metrics.insert(
+            "robots_at_goal".into(),
+            Value::from(errors.len() - self.reached.iter().filter(|r| r.is_none()).count()),
+        );
         RunSummary {
             scenario: self.sc.name.clone(),
             seed: self.sc.seed,
@@ -148,7 +160,11 @@ mod tests {
         WorldFrame {
             seq,
             time_s: seq as f64 * 0.05,
-            robots: poses.iter().enumerate().map(|(i, p)| RobotState { id: i as u32, pose: *p, twist: Twist2::default() }).collect(),
+            robots: poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| RobotState { id: i as u32, pose: *p, twist: Twist2::default() })
+                .collect(),
             objects: vec![],
         }
     }

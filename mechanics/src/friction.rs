@@ -29,7 +29,10 @@ fn quad(t: &[P2; 3], c: P2, depth: u32) -> f64 {
         return a * (f(mid(t[0], t[1])) + f(mid(t[1], t[2])) + f(mid(t[2], t[0]))) / 3.0;
     }
     let (ab, bc, ca) = (mid(t[0], t[1]), mid(t[1], t[2]), mid(t[2], t[0]));
-    quad(&[t[0], ab, ca], c, depth - 1) + quad(&[ab, t[1], bc], c, depth - 1) + quad(&[ca, bc, t[2]], c, depth - 1) + quad(&[ab, bc, ca], c, depth - 1)
+    quad(&[t[0], ab, ca], c, depth - 1)
+        + quad(&[ab, t[1], bc], c, depth - 1)
+        + quad(&[ca, bc, t[2]], c, depth - 1)
+        + quad(&[ab, bc, ca], c, depth - 1)
 }
 
 #[cfg(test)]

@@ -71,7 +71,8 @@ pub fn wrap_angle(a: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const EPUCK: DiffDrive = DiffDrive { wheel_radius: 0.0205, axle_length: 0.053, max_wheel_rad_s: std::f64::consts::TAU };
+    const EPUCK: DiffDrive =
+        DiffDrive { wheel_radius: 0.0205, axle_length: 0.053, max_wheel_rad_s: std::f64::consts::TAU };
 
     #[test]
     fn wheels_and_unicycle_are_inverse() {

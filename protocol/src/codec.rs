@@ -111,12 +111,7 @@ impl Validate for WheelCommand {
 impl Validate for Task {
     fn validate(&self) -> Result<(), String> {
         time(self.time_s)?;
-        if let TaskKind::Goto {
-            goals,
-            tolerance_m,
-            heading_tolerance_rad,
-        } = &self.kind
-        {
+        if let TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad } = &self.kind {
             finite("tolerance_m", *tolerance_m)?;
             finite("heading_tolerance_rad", *heading_tolerance_rad)?;
             if *tolerance_m <= 0.0 {
@@ -225,7 +220,7 @@ mod tests {
 
     #[test]
     fn command_and_task_round_trip() {
-        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.28 };
+        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.0 };
         assert_eq!(decode::<WheelCommand>(&encode(&c)).unwrap(), c);
         let t = Task {
             seq: 1,
@@ -251,9 +246,12 @@ mod tests {
         assert!(counter
             .decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1e999,"right_rad_s":0}"#)
             .is_none());
-        assert!(counter.decode::<WheelCommand>("k", br#"{"seq":-1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#).is_none());
+        assert!(counter
+            .decode::<WheelCommand>("k", br#"{"seq":-1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#)
+            .is_none());
         assert_eq!(counter.count(), 5);
-        let ok = counter.decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#);
+        let ok =
+            counter.decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#);
         assert!(ok.is_some());
         assert_eq!(counter.count(), 5);
     }

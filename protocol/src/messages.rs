@@ -95,11 +95,7 @@ pub enum TaskKind {
     Idle,
     /// Drive each robot to its goal (position within `tolerance_m`, heading within
     /// `heading_tolerance_rad` when a heading is given).
-    Goto {
-        goals: Vec<RobotGoal>,
-        tolerance_m: f64,
-        heading_tolerance_rad: f64,
-    },
+    Goto { goals: Vec<RobotGoal>, tolerance_m: f64, heading_tolerance_rad: f64 },
     /// The run is over: stop.
     Done,
 }

@@ -94,7 +94,10 @@ fn default_wall_friction() -> f64 {
 
 impl Arena {
     pub fn contains(&self, p: P2, margin: f64) -> bool {
-        p[0] >= self.x[0] + margin && p[0] <= self.x[1] - margin && p[1] >= self.y[0] + margin && p[1] <= self.y[1] - margin
+        p[0] >= self.x[0] + margin
+            && p[0] <= self.x[1] - margin
+            && p[1] >= self.y[0] + margin
+            && p[1] <= self.y[1] - margin
     }
 }
 
@@ -102,17 +105,31 @@ impl Arena {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Obstacle {
-    Circle { center: P2, radius: f64 },
-    Box { center: P2, size: P2, #[serde(default)] angle: f64 },
-    Polygon { points: Vec<P2> },
+    Circle {
+        center: P2,
+        radius: f64,
+    },
+    Box {
+        center: P2,
+        size: P2,
+        #[serde(default)]
+        angle: f64,
+    },
+    Polygon {
+        points: Vec<P2>,
+    },
 }
 
 impl Obstacle {
     /// The obstacle as a world polygon (circles as 32-gons), for plotting and checks.
     pub fn outline(&self) -> Vec<P2> {
         match self {
-            Obstacle::Circle { center, radius } => geo::transform(&shapes::regular_polygon(32, *radius), center[0], center[1], 0.0),
-            Obstacle::Box { center, size, angle } => geo::transform(&shapes::rectangle(size[0], size[1]), center[0], center[1], *angle),
+            Obstacle::Circle { center, radius } => {
+                geo::transform(&shapes::regular_polygon(32, *radius), center[0], center[1], 0.0)
+            }
+            Obstacle::Box { center, size, angle } => {
+                geo::transform(&shapes::rectangle(size[0], size[1]), center[0], center[1], *angle)
+            }
             Obstacle::Polygon { points } => {
                 let mut p = points.clone();
                 if geo::signed_area(&p) < 0.0 {
@@ -146,7 +163,12 @@ pub enum Bumper {
     Round,
     /// A flat plate across the front (thesis ch. 2): `width` across, its front face
     /// `offset` ahead of the axle centre, `thickness` deep.
-    Flat { width: f64, offset: f64, #[serde(default = "default_bumper_thickness")] thickness: f64 },
+    Flat {
+        width: f64,
+        offset: f64,
+        #[serde(default = "default_bumper_thickness")]
+        thickness: f64,
+    },
 }
 
 fn default_bumper_thickness() -> f64 {
@@ -215,16 +237,33 @@ impl RobotModel {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Shape {
-    Rectangle { width: f64, height: f64 },
+    Rectangle {
+        width: f64,
+        height: f64,
+    },
     /// Regular polygon of circumradius `radius` (an octagon: `sides = 8`).
-    RegularPolygon { sides: u32, radius: f64 },
+    RegularPolygon {
+        sides: u32,
+        radius: f64,
+    },
     /// Ellipse of semi-axes `a` (along the object's x) and `b`.
-    Ellipse { a: f64, b: f64 },
-    Circle { radius: f64 },
+    Ellipse {
+        a: f64,
+        b: f64,
+    },
+    Circle {
+        radius: f64,
+    },
     /// Non-convex flower: radius between `inner` and `outer`, `petals` lobes.
-    Flower { petals: u32, outer: f64, inner: f64 },
+    Flower {
+        petals: u32,
+        outer: f64,
+        inner: f64,
+    },
     /// Any simple polygon, vertices in the object's frame.
-    Polygon { points: Vec<P2> },
+    Polygon {
+        points: Vec<P2>,
+    },
 }
 
 impl Shape {
@@ -415,7 +454,12 @@ impl Ctx<'_> {
     fn line(&self, offset: usize) -> usize {
         self.src[..offset.min(self.src.len())].bytes().filter(|&b| b == b'\n').count() + 1
     }
-    fn err<T>(&self, span: Option<std::ops::Range<usize>>, field: impl Into<String>, message: impl Into<String>) -> Result<T, ScenarioError> {
+    fn err<T>(
+        &self,
+        span: Option<std::ops::Range<usize>>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Result<T, ScenarioError> {
         Err(ScenarioError {
             file: self.file.to_string(),
             line: span.map(|s| self.line(s.start)),
@@ -501,7 +545,11 @@ fn non_negative(cx: &Ctx, span: &std::ops::Range<usize>, field: &str, v: f64) ->
 
 fn pose3(cx: &Ctx, span: &std::ops::Range<usize>, field: &str, v: &[f64]) -> Result<[f64; 3], ScenarioError> {
     if !(2..=3).contains(&v.len()) || v.iter().any(|x| !x.is_finite()) {
-        return cx.err(Some(span.clone()), field, format!("must be [x, y] or [x, y, theta] of finite numbers, got {v:?}"));
+        return cx.err(
+            Some(span.clone()),
+            field,
+            format!("must be [x, y] or [x, y, theta] of finite numbers, got {v:?}"),
+        );
     }
     Ok([v[0], v[1], v.get(2).copied().unwrap_or(0.0)])
 }
@@ -522,18 +570,31 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
     positive(cx, &ts, "time.lockstep_timeout_s", time.lockstep_timeout_s)?;
     positive(cx, &ts, "time.watchdog_s", time.watchdog_s)?;
     if !(0.001..=0.005).contains(&time.physics_dt_s) {
-        return cx.err(Some(ts), "time.physics_dt_s", format!("must be between 0.001 and 0.005 s, got {}", time.physics_dt_s));
+        return cx.err(
+            Some(ts),
+            "time.physics_dt_s",
+            format!("must be between 0.001 and 0.005 s, got {}", time.physics_dt_s),
+        );
     }
     let ratio = time.tick_s / time.physics_dt_s;
     if (ratio - ratio.round()).abs() > 1e-6 {
-        return cx.err(Some(ts), "time.tick_s", format!("must be a whole number of physics steps ({} / {} = {ratio})", time.tick_s, time.physics_dt_s));
+        return cx.err(
+            Some(ts),
+            "time.tick_s",
+            format!("must be a whole number of physics steps ({} / {} = {ratio})", time.tick_s, time.physics_dt_s),
+        );
     }
 
     // Arena.
     let asp = raw.arena.span();
     let arena = raw.arena.into_inner();
-    if !(arena.x[0] < arena.x[1]) || !(arena.y[0] < arena.y[1]) || arena.x.iter().chain(&arena.y).any(|v| !v.is_finite()) {
-        return cx.err(Some(asp), "arena", format!("x and y must be [min, max] with min < max, got x = {:?}, y = {:?}", arena.x, arena.y));
+    let increasing = |r: [f64; 2]| r[0].partial_cmp(&r[1]) == Some(std::cmp::Ordering::Less);
+    if !increasing(arena.x) || !increasing(arena.y) || arena.x.iter().chain(&arena.y).any(|v| !v.is_finite()) {
+        return cx.err(
+            Some(asp),
+            "arena",
+            format!("x and y must be [min, max] with min < max, got x = {:?}, y = {:?}", arena.x, arena.y),
+        );
     }
     non_negative(cx, &asp, "arena.wall_friction", arena.wall_friction)?;
 
@@ -574,7 +635,11 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
             }
             Obstacle::Polygon { points } => {
                 if points.len() < 3 || geo::signed_area(points).abs() < 1e-12 {
-                    return cx.err(Some(sp), format!("{f}.points"), "a polygon needs at least 3 points enclosing an area");
+                    return cx.err(
+                        Some(sp),
+                        format!("{f}.points"),
+                        "a polygon needs at least 3 points enclosing an area",
+                    );
                 }
             }
         }
@@ -643,13 +708,21 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
         while placed < sw.count {
             misses += 1;
             if misses > 20_000 {
-                return cx.err(Some(sp), "swarm.count", format!("cannot place {} robots {spacing} m apart in region {:?} clear of objects and obstacles", sw.count, sw.region));
+                return cx.err(
+                    Some(sp),
+                    "swarm.count",
+                    format!(
+                        "cannot place {} robots {spacing} m apart in region {:?} clear of objects and obstacles",
+                        sw.count, sw.region
+                    ),
+                );
             }
             let p = [rng.gen_range(x0..x1), rng.gen_range(y0..y1)];
-            let clear = robots.iter().all(|r: &RobotSpec| geo::dist([r.pose[0], r.pose[1]], p) >= spacing.max(2.0 * rr))
-                && obstacles.iter().all(|o| !o.overlaps_disc(p, rr))
-                && objects.iter().all(|o| !geo::disc_overlaps_polygon(p, rr, &placed_outline(o)))
-                && arena.contains(p, rr);
+            let clear =
+                robots.iter().all(|r: &RobotSpec| geo::dist([r.pose[0], r.pose[1]], p) >= spacing.max(2.0 * rr))
+                    && obstacles.iter().all(|o| !o.overlaps_disc(p, rr))
+                    && objects.iter().all(|o| !geo::disc_overlaps_polygon(p, rr, &placed_outline(o)))
+                    && arena.contains(p, rr);
             if clear {
                 let theta = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
                 robots.push(RobotSpec { id: robots.len() as u32, pose: [p[0], p[1], theta], goal: None });
@@ -684,10 +757,18 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
             let gp = [g.x, g.y];
             let f = format!("robots[{i}].goal");
             if !arena.contains(gp, rr) {
-                return cx.err(Some(robot_spans[i].clone()), f, format!("goal {gp:?} of robot {i} is outside the arena (footprint radius {rr} m)"));
+                return cx.err(
+                    Some(robot_spans[i].clone()),
+                    f,
+                    format!("goal {gp:?} of robot {i} is outside the arena (footprint radius {rr} m)"),
+                );
             }
             if let Some(j) = obstacles.iter().position(|o| o.overlaps_disc(gp, rr)) {
-                return cx.err(Some(robot_spans[i].clone()), f, format!("goal {gp:?} of robot {i} is inside obstacle {j}"));
+                return cx.err(
+                    Some(robot_spans[i].clone()),
+                    f,
+                    format!("goal {gp:?} of robot {i} is inside obstacle {j}"),
+                );
             }
         }
     }
@@ -714,7 +795,11 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
             positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
             positive(cx, &tsp, "task.heading_tolerance_rad", *heading_tolerance_rad)?;
             if let Some(i) = robots.iter().position(|r| r.goal.is_none()) {
-                return cx.err(Some(robot_spans[i].clone()), format!("robots[{i}].goal"), "mode \"goto\" needs a goal for every robot");
+                return cx.err(
+                    Some(robot_spans[i].clone()),
+                    format!("robots[{i}].goal"),
+                    "mode \"goto\" needs a goal for every robot",
+                );
             }
         }
     }
@@ -750,7 +835,6 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
 pub fn placed_outline(o: &ObjectSpec) -> Vec<P2> {
     geo::transform(&o.shape.outline(), o.pose[0], o.pose[1], o.pose[2])
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -827,7 +911,9 @@ goal = [-0.5, 0.5, 1.0]
 
     #[test]
     fn swarm_placement_is_seeded_and_clear() {
-        let src = GOOD.replace("mode = \"goto\"", "mode = \"goto\"\n[swarm]\ncount = 12\nregion = [-0.9, 0.9, -0.9, 0.9]").replace("[[robots]]", "[[nothing]]");
+        let src = GOOD
+            .replace("mode = \"goto\"", "mode = \"goto\"\n[swarm]\ncount = 12\nregion = [-0.9, 0.9, -0.9, 0.9]")
+            .replace("[[robots]]", "[[nothing]]");
         // A swarm without goals fails in goto mode: the error names the swarm's robots.
         let src = src.split("[[nothing]]").next().unwrap().to_string();
         let e = err(&src);

@@ -7,7 +7,7 @@
 
 use mechanics::geometry as geo;
 use mechanics::P2;
-use protocol::scenario::{Bumper, Obstacle, ObjectSpec, RobotModel, Scenario};
+use protocol::scenario::{Bumper, ObjectSpec, Obstacle, RobotModel, Scenario};
 use rapier3d_f64::prelude::*;
 use std::f64::consts::FRAC_PI_2;
 
@@ -33,10 +33,8 @@ fn solid_filter() -> Group {
 
 /// A vertical prism over a convex outline, from z = 0 to `height`.
 fn prism(outline: &[P2], height: f64) -> Option<ColliderBuilder> {
-    let pts: Vec<Vector> = outline
-        .iter()
-        .flat_map(|p| [Vector::new(p[0], p[1], 0.0), Vector::new(p[0], p[1], height)])
-        .collect();
+    let pts: Vec<Vector> =
+        outline.iter().flat_map(|p| [Vector::new(p[0], p[1], 0.0), Vector::new(p[0], p[1], height)]).collect();
     ColliderBuilder::convex_hull(&pts)
 }
 
@@ -99,10 +97,16 @@ pub fn walls_and_obstacles(world: &mut PhysicsWorld, sc: &Scenario) {
     }
     for o in &sc.obstacles {
         let pieces: Vec<ColliderBuilder> = match o {
-            Obstacle::Circle { center, radius } => vec![ColliderBuilder::cylinder(wall_h / 2.0, *radius)
-                .position(Pose::from_parts(Vector::new(center[0], center[1], wall_h / 2.0), Rotation::from_rotation_x(FRAC_PI_2)))],
+            Obstacle::Circle { center, radius } => vec![ColliderBuilder::cylinder(wall_h / 2.0, *radius).position(
+                Pose::from_parts(Vector::new(center[0], center[1], wall_h / 2.0), Rotation::from_rotation_x(FRAC_PI_2)),
+            )],
             Obstacle::Box { center, size, angle } => {
-                vec![ColliderBuilder::cuboid(size[0] / 2.0, size[1] / 2.0, wall_h / 2.0).position(yaw_pose(center[0], center[1], wall_h / 2.0, *angle))]
+                vec![ColliderBuilder::cuboid(size[0] / 2.0, size[1] / 2.0, wall_h / 2.0).position(yaw_pose(
+                    center[0],
+                    center[1],
+                    wall_h / 2.0,
+                    *angle,
+                ))]
             }
             Obstacle::Polygon { .. } => convex_pieces(&o.outline()).iter().filter_map(|p| prism(p, wall_h)).collect(),
         };

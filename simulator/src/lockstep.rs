@@ -24,7 +24,9 @@ pub struct Lockstep {
 pub enum Gate {
     Wait,
     /// Step; the listed live robots did not answer and hold still.
-    Step { missing: Vec<u32> },
+    Step {
+        missing: Vec<u32>,
+    },
 }
 
 impl Lockstep {

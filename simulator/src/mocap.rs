@@ -18,7 +18,7 @@ pub struct Mocap {
 impl Mocap {
     pub fn new(noise: &NoiseSpec, seed: u64) -> Self {
         Self {
-            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6d6f_6361_70),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6d_6f63_6170),
             std_m: noise.pose_std_m,
             std_rad: noise.pose_std_rad,
             delay: VecDeque::new(),
@@ -39,7 +39,11 @@ impl Mocap {
     pub fn observe(&mut self, truth: WorldFrame) -> WorldFrame {
         let (seq, time_s) = (truth.seq, truth.time_s);
         self.delay.push_back(truth);
-        let mut f = if self.delay.len() > self.latency { self.delay.pop_front().unwrap() } else { self.delay.front().cloned().unwrap() };
+        let mut f = if self.delay.len() > self.latency {
+            self.delay.pop_front().unwrap()
+        } else {
+            self.delay.front().cloned().unwrap()
+        };
         f.seq = seq;
         f.time_s = time_s;
         if self.std_m > 0.0 || self.std_rad > 0.0 {

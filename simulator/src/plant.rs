@@ -47,7 +47,11 @@ impl Plant {
         let robots = sc
             .robots
             .iter()
-            .map(|r| RobotBody { handle: bodies::robot(&mut world, &sc.robot_model, r.pose), wheels: Default::default(), cmd: [0.0; 2] })
+            .map(|r| RobotBody {
+                handle: bodies::robot(&mut world, &sc.robot_model, r.pose),
+                wheels: Default::default(),
+                cmd: [0.0; 2],
+            })
             .collect();
         let objects = sc.objects.iter().map(|o| bodies::object(&mut world, o)).collect();
         let m = &sc.robot_model;
@@ -127,10 +131,7 @@ impl Plant {
         let rb = &self.world.bodies[h];
         let t = rb.translation();
         let v = rb.linvel();
-        (
-            Pose2::new(t.x, t.y, bodies::yaw(rb.rotation())),
-            Twist2 { vx: v.x, vy: v.y, omega: rb.angvel().z },
-        )
+        (Pose2::new(t.x, t.y, bodies::yaw(rb.rotation())), Twist2 { vx: v.x, vy: v.y, omega: rb.angvel().z })
     }
 
     /// The true state of every body now.

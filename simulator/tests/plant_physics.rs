@@ -55,7 +55,10 @@ fn sliding_friction_is_mu_m_g_in_every_direction() {
             for k in 0..8 {
                 let dir = k as f64 * std::f64::consts::TAU / 8.0 + 0.1;
                 let f = friction_force(theta, dir, shape);
-                assert!((f - expect).abs() < 0.02 * expect, "{shape} θ={theta} dir={dir:.2}: friction {f:.4} N vs μmg {expect:.4} N");
+                assert!(
+                    (f - expect).abs() < 0.02 * expect,
+                    "{shape} θ={theta} dir={dir:.2}: friction {f:.4} N vs μmg {expect:.4} N"
+                );
             }
         }
     }

@@ -76,7 +76,12 @@ impl State {
 pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, Error> {
     let scenario = bus::fetch_scenario(&s, &keys.scenario(), STARTUP_PATIENCE).await?;
     if id as usize >= scenario.robots.len() {
-        return Err(format!("robot {id} is not in scenario {:?}, which has {} robots", scenario.name, scenario.robots.len()).into());
+        return Err(format!(
+            "robot {id} is not in scenario {:?}, which has {} robots",
+            scenario.name,
+            scenario.robots.len()
+        )
+        .into());
     }
     let state = Arc::new(Mutex::new(State {
         agent: Agent::new(id, &scenario),

@@ -54,7 +54,12 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
             Ok(Some(Msg::Frame(..))) => {}
             Ok(None) => return Err("bus closed during start-up".into()),
             Err(_) => {
-                return Err(format!("start-up: {} of {n} agents and {} simulator came up within {STARTUP_PATIENCE:?}", agents.len(), if simulator { "the" } else { "no" }).into())
+                return Err(format!(
+                    "start-up: {} of {n} agents and {} simulator came up within {STARTUP_PATIENCE:?}",
+                    agents.len(),
+                    if simulator { "the" } else { "no" }
+                )
+                .into())
             }
         }
     }

@@ -126,7 +126,11 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
             Ok(None) => return Err("bus closed during start-up".into()),
             Err(_) => {
                 let missing: Vec<u32> = (0..n as u32).filter(|i| !st.agents.contains(i)).collect();
-                return Err(format!("start-up: agents {missing:?} not live, coordinator {}, first task {}", st.coordinator_up, st.first_task).into());
+                return Err(format!(
+                    "start-up: agents {missing:?} not live, coordinator {}, first task {}",
+                    st.coordinator_up, st.first_task
+                )
+                .into());
             }
         }
     }
