@@ -62,3 +62,45 @@ async fn one_process_per_robot_gives_the_same_frames_as_one_process() {
     let fs = read_topic(&single.out_dir.join("run.mcap"), "/frame").unwrap();
     assert!(fm == fs, "multi-process and in-process frames differ");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn twenty_robot_runs_are_byte_identical_across_runs_and_layouts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = run_in(&tmp.path().join("a"), "goto-20.toml", false).await;
+    assert!(a.summary.success, "{:?}", a.summary);
+    assert_eq!(a.summary.processes, 23);
+    let b = run_in(&tmp.path().join("b"), "goto-20.toml", false).await;
+    let c = run_in(&tmp.path().join("c"), "goto-20.toml", true).await;
+    let frames = |o: &pushswarm::RunOutcome| read_topic(&o.out_dir.join("run.mcap"), "/frame").unwrap();
+    let (fa, fb, fc) = (frames(&a), frames(&b), frames(&c));
+    assert!(!fa.is_empty());
+    assert!(fa == fb, "two multi-process runs differ");
+    assert!(fa == fc, "multi-process and in-process runs differ");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn noisy_late_motion_capture_is_seeded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = run_in(&tmp.path().join("a"), "goto-8-noise.toml", true).await;
+    assert!(a.summary.success, "{:?}", a.summary);
+    let b = run_in(&tmp.path().join("b"), "goto-8-noise.toml", true).await;
+    let fa = read_topic(&a.out_dir.join("run.mcap"), "/frame").unwrap();
+    let fb = read_topic(&b.out_dir.join("run.mcap"), "/frame").unwrap();
+    assert!(fa == fb, "same seed, same noise");
+    // Another seed draws other noise.
+    let c = run(RunOptions {
+        scenario: scenario("goto-8-noise.toml"),
+        out: Some(tmp.path().join("c")),
+        in_process: true,
+        seed: Some(99),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+    let fc = read_topic(&c.out_dir.join("run.mcap"), "/frame").unwrap();
+    assert!(fa[5] != fc[5], "seed 99 gives other noise");
+    let f: protocol::WorldFrame = protocol::decode(&fa[0]).unwrap();
+    let sc = protocol::scenario::load(&scenario("goto-8-noise.toml")).unwrap();
+    let dx = f.robots[0].pose.x - sc.robots[0].pose[0];
+    assert!(dx != 0.0 && dx.abs() < 0.006, "noise of about 1 mm: {dx}");
+}

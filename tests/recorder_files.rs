@@ -1,0 +1,74 @@
+//! run.mcap is a valid MCAP file with schemas, and a run killed mid-way leaves what was
+//! flushed readable.
+
+use pushswarm::recorder::Recorder;
+use std::time::Duration;
+
+fn scenario() -> protocol::Scenario {
+    protocol::scenario::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/demo.toml")).unwrap()
+}
+
+fn frame(seq: u64) -> Vec<u8> {
+    let f = protocol::WorldFrame {
+        seq,
+        time_s: seq as f64 * 0.05,
+        robots: vec![protocol::RobotState {
+            id: 0,
+            pose: protocol::Pose2::new(0.1, 0.2, 0.3),
+            twist: Default::default(),
+        }],
+        objects: vec![],
+    };
+    protocol::encode(&f)
+}
+
+/// Messages of a possibly truncated MCAP file, up to the first unreadable record.
+fn readable(bytes: &[u8]) -> Vec<(String, Option<String>)> {
+    let mut out = Vec::new();
+    let Ok(stream) = mcap::MessageStream::new(bytes) else { return out };
+    for m in stream {
+        match m {
+            Ok(m) => out.push((m.channel.topic.clone(), m.channel.schema.as_ref().map(|s| s.name.clone()))),
+            Err(_) => break,
+        }
+    }
+    out
+}
+
+#[test]
+fn a_finished_file_has_every_message_with_its_schema() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("run.mcap");
+    let mut r = Recorder::create(&p, "pushswarm/t", &scenario()).unwrap();
+    for k in 0..5 {
+        r.record("pushswarm/t/frame", &frame(k)).unwrap();
+    }
+    r.record("pushswarm/t/robot/0/cmd", br#"{"seq":0,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":1}"#).unwrap();
+    r.finish().unwrap();
+    let msgs = readable(&std::fs::read(&p).unwrap());
+    let frames: Vec<_> = msgs.iter().filter(|m| m.0 == "pushswarm/t/frame").collect();
+    assert_eq!(frames.len(), 5);
+    assert_eq!(frames[0].1.as_deref(), Some("pushswarm.WorldFrame"));
+    assert!(msgs.iter().any(|m| m.0 == "pushswarm/t/robot/0/cmd" && m.1.as_deref() == Some("pushswarm.WheelCommand")));
+    assert!(msgs.iter().any(|m| m.0 == "/scene" && m.1.as_deref() == Some("foxglove.SceneUpdate")));
+    // The summary section is there too: the file is indexed.
+    let bytes = std::fs::read(&p).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary section");
+    assert!(summary.stats.unwrap().message_count >= 6);
+}
+
+#[test]
+fn a_killed_run_leaves_the_flushed_messages_readable() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("run.mcap");
+    let mut r = Recorder::create(&p, "pushswarm/t", &scenario()).unwrap();
+    r.record("pushswarm/t/frame", &frame(0)).unwrap();
+    // The recorder flushes once a second on its own.
+    std::thread::sleep(Duration::from_millis(1100));
+    r.record("pushswarm/t/frame", &frame(1)).unwrap();
+    // Killed: no finish, no drop.
+    std::mem::forget(r);
+    let msgs = readable(&std::fs::read(&p).unwrap());
+    let frames = msgs.iter().filter(|m| m.0 == "pushswarm/t/frame").count();
+    assert!(frames >= 1, "flushed frames are readable: {msgs:?}");
+}
