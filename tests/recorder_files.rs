@@ -12,6 +12,7 @@ fn frame(seq: u64) -> Vec<u8> {
     let f = protocol::WorldFrame {
         seq,
         time_s: seq as f64 * 0.05,
+        task_version: 1,
         robots: vec![protocol::RobotState {
             id: 0,
             pose: protocol::Pose2::new(0.1, 0.2, 0.3),

@@ -3,19 +3,23 @@
 
 use mechanics::kinematics::wrap_angle;
 use protocol::scenario::{Scenario, TaskSpec};
-use protocol::{RobotGoal, RunSummary, TargetResult, Task, TaskKind, WorldFrame};
+use protocol::{RobotGoal, RunSummary, TargetResult, Task, TaskKind, TickAck, WorldFrame};
 use serde_json::{json, Map, Value};
 
 pub struct Coordinator {
     sc: Scenario,
     reached: Vec<Option<f64>>,
     summary: Option<RunSummary>,
+    current: TaskKind,
+    version: u64,
 }
 
-/// What the coordinator publishes after a frame.
+/// What the coordinator publishes after frame k.
 pub struct CoordinatorStep {
-    /// The task for the next tick (`seq` = frame seq + 1).
-    pub task: Task,
+    /// Tick k + 1 may run, under this task version.
+    pub ack: TickAck,
+    /// The new task, when it changed.
+    pub task: Option<Task>,
     /// Set once, when the run ends.
     pub summary: Option<RunSummary>,
 }
@@ -23,7 +27,19 @@ pub struct CoordinatorStep {
 impl Coordinator {
     pub fn new(sc: Scenario) -> Self {
         let n = sc.robots.len();
-        Self { sc, reached: vec![None; n], summary: None }
+        let mut c = Self { sc, reached: vec![None; n], summary: None, current: TaskKind::Idle, version: 1 };
+        c.current = c.kind();
+        c
+    }
+
+    /// The task in force, stamped for tick `seq` (heartbeats, late joiners).
+    pub fn task(&self, seq: u64) -> Task {
+        Task { seq, time_s: seq as f64 * self.sc.time.tick_s, version: self.version, kind: self.current.clone() }
+    }
+
+    /// The acknowledgement that lets tick 0 run.
+    pub fn initial_ack(&self) -> TickAck {
+        TickAck { seq: 0, time_s: 0.0, task_version: self.version }
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -47,7 +63,21 @@ impl Coordinator {
 
     /// The task for tick 0, published before the first frame.
     pub fn initial_task(&self) -> Task {
-        Task { seq: 0, time_s: 0.0, kind: self.kind() }
+        self.task(0)
+    }
+
+    fn advance(&mut self, frame: &WorldFrame, kind: TaskKind, summary: Option<RunSummary>) -> CoordinatorStep {
+        let seq = frame.seq + 1;
+        let changed = kind != self.current;
+        if changed {
+            self.current = kind;
+            self.version += 1;
+        }
+        CoordinatorStep {
+            ack: TickAck { seq, time_s: seq as f64 * self.sc.time.tick_s, task_version: self.version },
+            task: changed.then(|| self.task(seq)),
+            summary,
+        }
     }
 
     /// Position and heading errors of every robot against its goal.
@@ -65,9 +95,8 @@ impl Coordinator {
     }
 
     pub fn step(&mut self, frame: &WorldFrame) -> CoordinatorStep {
-        let next = Task { seq: frame.seq + 1, time_s: frame.time_s + self.sc.time.tick_s, kind: TaskKind::Done };
         if self.summary.is_some() {
-            return CoordinatorStep { task: next, summary: None };
+            return self.advance(frame, TaskKind::Done, None);
         }
         let TaskSpec::Goto { tolerance_m, heading_tolerance_rad } = self.sc.task;
         let errors = self.errors(frame);
@@ -81,13 +110,14 @@ impl Coordinator {
         }
         let out_of_time = frame.time_s >= self.sc.time.limit_s;
         if !(all || out_of_time) {
-            return CoordinatorStep { task: Task { kind: self.kind(), ..next }, summary: None };
+            let kind = self.current.clone();
+            return self.advance(frame, kind, None);
         }
         let reason =
             if all { "every robot at its goal".to_string() } else { format!("time limit {} s", self.sc.time.limit_s) };
         let summary = self.summarize(frame, all, reason, &errors);
         self.summary = Some(summary.clone());
-        CoordinatorStep { task: next, summary: Some(summary) }
+        self.advance(frame, TaskKind::Done, Some(summary))
     }
 
     fn summarize(
@@ -160,6 +190,7 @@ mod tests {
         WorldFrame {
             seq,
             time_s: seq as f64 * 0.05,
+            task_version: 1,
             robots: poses
                 .iter()
                 .enumerate()
@@ -175,13 +206,17 @@ mod tests {
         assert_eq!(c.initial_task().seq, 0);
         let s = c.step(&frame(3, &[Pose2::new(0.49, 0.0, 0.0), Pose2::new(0.0, 0.5, 0.0)]));
         assert!(s.summary.is_none(), "robot 1's heading is off");
-        assert_eq!(s.task.seq, 4);
+        assert_eq!(s.ack.seq, 4);
+        assert_eq!(s.ack.task_version, 1);
+        assert!(s.task.is_none(), "the task did not change");
         let s = c.step(&frame(4, &[Pose2::new(0.49, 0.0, 0.0), Pose2::new(0.0, 0.5, 0.95)]));
         let sum = s.summary.expect("done");
         assert!(sum.success);
         assert_eq!(sum.targets[0].reached_at_s, Some(3.0 * 0.05));
         assert_eq!(sum.targets[1].reached_at_s, Some(4.0 * 0.05));
-        assert_eq!(s.task.kind, TaskKind::Done);
+        let done = s.task.expect("the task changed to done");
+        assert_eq!((done.kind, done.version, done.seq), (TaskKind::Done, 2, 5));
+        assert_eq!(s.ack.task_version, 2);
     }
 
     #[test]

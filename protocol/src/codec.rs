@@ -129,6 +129,12 @@ impl Validate for Task {
     }
 }
 
+impl Validate for TickAck {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)
+    }
+}
+
 impl Validate for Targets {
     fn validate(&self) -> Result<(), String> {
         time(self.time_s)?;
@@ -195,6 +201,7 @@ mod tests {
         WorldFrame {
             seq: 3,
             time_s: 0.15,
+            task_version: 1,
             robots: vec![RobotState {
                 id: 0,
                 pose: Pose2::new(0.1, -0.2, 0.3),
@@ -225,6 +232,7 @@ mod tests {
         let t = Task {
             seq: 1,
             time_s: 0.05,
+            version: 2,
             kind: TaskKind::Goto {
                 goals: vec![RobotGoal { robot: 0, x: 1.0, y: 2.0, theta: Some(0.5) }],
                 tolerance_m: 0.02,

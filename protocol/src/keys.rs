@@ -28,6 +28,9 @@ impl Keys {
     pub fn task(&self) -> String {
         format!("{}/task", self.root)
     }
+    pub fn tick(&self) -> String {
+        format!("{}/tick", self.root)
+    }
     pub fn targets(&self) -> String {
         format!("{}/targets", self.root)
     }

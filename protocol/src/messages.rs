@@ -50,6 +50,9 @@ pub struct ObjectState {
 pub struct WorldFrame {
     pub seq: u64,
     pub time_s: f64,
+    /// Lockstep: the version of the coordinator's task in force at this tick; agents
+    /// answer the frame under exactly that task. 0 in real-time mode.
+    pub task_version: u64,
     pub robots: Vec<RobotState>,
     pub objects: Vec<ObjectState>,
 }
@@ -100,13 +103,25 @@ pub enum TaskKind {
     Done,
 }
 
-/// The coordinator's task, published once per tick in lockstep: computed from frame
-/// `seq - 1` and valid from tick `seq` on. Key: `pushswarm/<run>/task`.
+/// The coordinator's task: computed from frame `seq - 1`, valid from tick `seq` on.
+/// Published when it changes (a new `version`) and once a second as a heartbeat.
+/// Key: `pushswarm/<run>/task`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Task {
     pub seq: u64,
     pub time_s: f64,
+    /// Increases by one each time the task changes; starts at 1.
+    pub version: u64,
     pub kind: TaskKind,
+}
+
+/// The coordinator has processed frame `seq - 1`; tick `seq` runs under task
+/// `task_version`. The simulator's lockstep waits for it. Key: `pushswarm/<run>/tick`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TickAck {
+    pub seq: u64,
+    pub time_s: f64,
+    pub task_version: u64,
 }
 
 /// An object target pose with its tolerance. Key: `pushswarm/<run>/targets`.

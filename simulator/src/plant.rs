@@ -139,6 +139,7 @@ impl Plant {
         WorldFrame {
             seq: self.tick,
             time_s: self.time_s(),
+            task_version: 0,
             robots: self
                 .robots
                 .iter()

@@ -19,7 +19,8 @@ pub const STATUS_EVERY: u64 = 10;
 struct State {
     agent: Agent,
     clock: Clock,
-    task: Option<Task>,
+    /// Recent tasks by version (lockstep frames name the version they run under).
+    tasks: std::collections::BTreeMap<u64, Task>,
     pending: Option<WorldFrame>,
     last_state: String,
     answered: u64,
@@ -41,21 +42,24 @@ impl State {
 
     fn on_task(&mut self, key: &str, bytes: &[u8]) {
         if let Some(t) = self.rejects.decode::<Task>(key, bytes) {
-            if self.task.as_ref().is_none_or(|old| t.seq >= old.seq) {
-                self.task = Some(t);
+            self.tasks.insert(t.version, t);
+            while self.tasks.len() > 4 {
+                self.tasks.pop_first();
             }
             self.act();
         }
     }
 
-    /// Lockstep: frame k is answered under the task valid from tick k (computed by the
-    /// coordinator from frame k − 1), so every run sees the same inputs. Real time: the
-    /// newest frame under the newest task.
+    /// Lockstep: frame k is answered under exactly the task version it names (the one
+    /// the coordinator computed from frame k − 1), so every run sees the same inputs.
+    /// Real time: the newest frame under the newest task.
     fn act(&mut self) {
-        let (Some(f), Some(t)) = (&self.pending, &self.task) else { return };
-        if self.clock == Clock::Lockstep && t.seq < f.seq {
-            return;
-        }
+        let Some(f) = &self.pending else { return };
+        let t = match self.clock {
+            Clock::Lockstep => self.tasks.get(&f.task_version),
+            Clock::Realtime => self.tasks.last_key_value().map(|(_, t)| t),
+        };
+        let Some(t) = t else { return };
         let (c, st) = self.agent.step(f, t, self.rejects.count());
         let seq = f.seq;
         self.pending = None;
@@ -86,7 +90,7 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     let state = Arc::new(Mutex::new(State {
         agent: Agent::new(id, &scenario),
         clock,
-        task: None,
+        tasks: Default::default(),
         pending: None,
         last_state: String::new(),
         answered: 0,

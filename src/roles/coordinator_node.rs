@@ -1,5 +1,6 @@
-//! The `coordinator` role: serves the scenario, publishes the task each tick, judges
-//! completion and publishes the summary.
+//! The `coordinator` role: serves the scenario, acknowledges each tick with the task
+//! version in force, publishes the task when it changes, judges completion and publishes
+//! the summary. Frames are handled in the subscriber's callback.
 
 use super::STARTUP_PATIENCE;
 use crate::bus::{self, Error};
@@ -7,11 +8,51 @@ use coordinator::Coordinator;
 use protocol::keys::Keys;
 use protocol::{encode, RejectCounter, RunSummary, Scenario, WorldFrame};
 use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
-enum Msg {
-    Frame(String, Vec<u8>),
-    Alive(String, bool),
+/// Ticks between two task heartbeats (for agents that join a real-time run late).
+pub const TASK_HEARTBEAT: u64 = 20;
+
+struct State {
+    c: Coordinator,
+    rejects: RejectCounter,
+    task: Publisher<'static>,
+    tick: Publisher<'static>,
+    summary: Publisher<'static>,
+    done: Option<tokio::sync::mpsc::UnboundedSender<Result<RunSummary, String>>>,
+}
+
+impl State {
+    fn on_frame(&mut self, key: &str, bytes: &[u8]) {
+        let Some(frame) = self.rejects.decode::<WorldFrame>(key, bytes) else { return };
+        let step = self.c.step(&frame);
+        // Order matters: the summary before the ack, so the simulator stops on it; the
+        // task before the ack, so agents hold it before the frame that needs it.
+        let mut r = Ok(());
+        if let Some(s) = &step.summary {
+            r = r.and(self.summary.put(encode(s)).wait());
+        }
+        match step.task {
+            Some(t) => r = r.and(self.task.put(encode(&t)).wait()),
+            None if step.ack.seq.is_multiple_of(TASK_HEARTBEAT) => {
+                r = r.and(self.task.put(encode(&self.c.task(step.ack.seq))).wait())
+            }
+            None => {}
+        }
+        r = r.and(self.tick.put(encode(&step.ack)).wait());
+        let outcome = match (r, step.summary) {
+            (Err(e), _) => Some(Err(format!("cannot publish: {e}"))),
+            (Ok(()), Some(s)) => Some(Ok(s)),
+            (Ok(()), None) => None,
+        };
+        if let Some(o) = outcome {
+            if let Some(tx) = self.done.take() {
+                let _ = tx.send(o);
+            }
+        }
+    }
 }
 
 pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummary, Error> {
@@ -26,21 +67,35 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
             }
         })
         .await?;
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    let _frames = bus::forward(&s, keys.frame(), tx.clone(), Msg::Frame).await?;
-    let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, Msg::Alive).await?;
-    let task_pub = bus::publisher(&s, keys.task()).await?;
-    let summary_pub = bus::publisher(&s, keys.summary()).await?;
+    let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();
+    let state = Arc::new(Mutex::new(State {
+        c: Coordinator::new(scenario),
+        rejects: RejectCounter::default(),
+        task: bus::publisher(&s, keys.task()).await?,
+        tick: bus::publisher(&s, keys.tick()).await?,
+        summary: bus::publisher(&s, keys.summary()).await?,
+        done: Some(done_tx),
+    }));
+    let st = state.clone();
+    let _frames = s
+        .declare_subscriber(keys.frame())
+        .callback(move |sample| {
+            if let Ok(mut g) = st.lock() {
+                g.on_frame(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await?;
+    let (tx, mut alive) = tokio::sync::mpsc::unbounded_channel();
+    let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, |k, up| (k, up)).await?;
     let _token = s.liveliness().declare_token(keys.alive("coordinator", "0")).await?;
 
-    let mut c = Coordinator::new(scenario);
     // Start when every agent and the simulator are up, so nobody misses the first task.
     let mut agents = BTreeSet::new();
     let mut simulator = false;
     let deadline = tokio::time::Instant::now() + STARTUP_PATIENCE;
     while agents.len() < n || !simulator {
-        match tokio::time::timeout_at(deadline, rx.recv()).await {
-            Ok(Some(Msg::Alive(k, up))) => match keys.parse_alive(&k) {
+        match tokio::time::timeout_at(deadline, alive.recv()).await {
+            Ok(Some((k, up))) => match keys.parse_alive(&k) {
                 Some(("agent", id)) => {
                     if up {
                         agents.insert(id.to_string());
@@ -51,7 +106,6 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
                 Some(("simulator", _)) => simulator = up,
                 _ => {}
             },
-            Ok(Some(Msg::Frame(..))) => {}
             Ok(None) => return Err("bus closed during start-up".into()),
             Err(_) => {
                 return Err(format!(
@@ -63,20 +117,14 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
             }
         }
     }
-    task_pub.put(encode(&c.initial_task())).await?;
-    let rejects = RejectCounter::default();
-    while let Some(m) = rx.recv().await {
-        let Msg::Frame(k, b) = m else { continue };
-        let Some(frame) = rejects.decode::<WorldFrame>(&k, &b) else { continue };
-        let step = c.step(&frame);
-        // The summary goes out before the next task: the simulator stops on it and
-        // steps no further.
-        if let Some(summary) = step.summary {
-            summary_pub.put(encode(&summary)).await?;
-            task_pub.put(encode(&step.task)).await?;
-            return Ok(summary);
-        }
-        task_pub.put(encode(&step.task)).await?;
+    {
+        let g = state.lock().map_err(|_| "coordinator state poisoned")?;
+        g.task.put(encode(&g.c.initial_task())).wait()?;
+        g.tick.put(encode(&g.c.initial_ack())).wait()?;
     }
-    Err("bus closed before the run ended".into())
+    match done_rx.recv().await {
+        Some(Ok(summary)) => Ok(summary),
+        Some(Err(e)) => Err(e.into()),
+        None => Err("bus closed before the run ended".into()),
+    }
 }
