@@ -108,6 +108,8 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
         out += &format!("| goto-20 lockstep, {how}: frame → all 20 commands | {rtt:.2} ms (p99 {p99:.2} ms) |\n");
         eprintln!("{how}: {tps:.0} ticks/s, {rtf:.1}x, rtt {rtt:.2} ms");
     }
+    let [_, _, rtt1, p991] = lockstep(&scenarios.join("goto-1.toml"), false, repeats, None, &tmp).await?;
+    out += &format!("| goto-1 lockstep, multi-process: frame → command round trip (sim → router → agent → router → sim) | {rtt1:.2} ms (p99 {p991:.2} ms) |\n");
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)
 }
