@@ -1,0 +1,205 @@
+//! Mass and weighted centroid of a convex cell under the density, thesis (4.1)–(4.3):
+//! C_V = ∫_V q φ(q) dq / ∫_V φ(q) dq, by exact polygon quadrature: the cell is fanned into
+//! triangles, each integrated with the 7-point degree-5 Dunavant rule and split in four
+//! where the rule and its refinement disagree (adaptive, so the Gaussian's peak gets the
+//! points). Weights are scaled by exp(+min exponent over the cell), which leaves the
+//! centroid unchanged and keeps far-away cells from underflowing to 0/0.
+
+use crate::density::Gaussian;
+use crate::P2;
+
+/// Dunavant's degree-5 rule on the reference triangle: barycentric points and weights.
+const RULE: [([f64; 3], f64); 7] = [
+    ([1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0], 0.225),
+    ([0.059_715_871_789_770, 0.470_142_064_105_115, 0.470_142_064_105_115], 0.132_394_152_788_506),
+    ([0.470_142_064_105_115, 0.059_715_871_789_770, 0.470_142_064_105_115], 0.132_394_152_788_506),
+    ([0.470_142_064_105_115, 0.470_142_064_105_115, 0.059_715_871_789_770], 0.132_394_152_788_506),
+    ([0.797_426_985_353_087, 0.101_286_507_323_456, 0.101_286_507_323_456], 0.125_939_180_544_827),
+    ([0.101_286_507_323_456, 0.797_426_985_353_087, 0.101_286_507_323_456], 0.125_939_180_544_827),
+    ([0.101_286_507_323_456, 0.101_286_507_323_456, 0.797_426_985_353_087], 0.125_939_180_544_827),
+];
+
+/// ∫ φ, ∫ x φ, ∫ y φ over a region (scaled weights).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Moments {
+    pub mass: f64,
+    pub mx: f64,
+    pub my: f64,
+}
+
+impl Moments {
+    fn add(&mut self, o: Moments) {
+        self.mass += o.mass;
+        self.mx += o.mx;
+        self.my += o.my;
+    }
+}
+
+fn area(t: &[P2; 3]) -> f64 {
+    ((t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1])).abs() / 2.0
+}
+
+fn rule(t: &[P2; 3], w: &impl Fn(P2) -> f64) -> Moments {
+    let a = area(t);
+    let mut m = Moments::default();
+    for (b, wt) in RULE {
+        let q = [b[0] * t[0][0] + b[1] * t[1][0] + b[2] * t[2][0], b[0] * t[0][1] + b[1] * t[1][1] + b[2] * t[2][1]];
+        let f = w(q) * wt * a;
+        m.mass += f;
+        m.mx += f * q[0];
+        m.my += f * q[1];
+    }
+    m
+}
+
+fn mid(a: P2, b: P2) -> P2 {
+    [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0]
+}
+
+fn max_edge(t: &[P2; 3]) -> f64 {
+    let e = |a: P2, b: P2| (a[0] - b[0]).hypot(a[1] - b[1]);
+    e(t[0], t[1]).max(e(t[1], t[2])).max(e(t[2], t[0]))
+}
+
+/// The integrand's scale: its largest-weight point is what quadrature must resolve.
+struct Scale<'a> {
+    g: &'a Gaussian,
+    shift: f64,
+    /// Triangles bigger than this, where the density is not negligible, are split
+    /// whatever the error estimate says: a rule can miss a narrow peak entirely.
+    h: f64,
+}
+
+fn adaptive(t: &[P2; 3], coarse: Moments, w: &impl Fn(P2) -> f64, sc: &Scale, tol: f64, depth: u32, out: &mut Moments) {
+    let (ab, bc, ca) = (mid(t[0], t[1]), mid(t[1], t[2]), mid(t[2], t[0]));
+    let kids = [[t[0], ab, ca], [ab, t[1], bc], [ca, bc, t[2]], [ab, bc, ca]];
+    let parts = kids.map(|k| rule(&k, w));
+    let mut fine = Moments::default();
+    for p in parts {
+        fine.add(p);
+    }
+    let err = (fine.mass - coarse.mass).abs() + (fine.mx - coarse.mx).abs() + (fine.my - coarse.my).abs();
+    let unresolved = max_edge(t) > sc.h && min_exponent(t, sc.g) - sc.shift < 30.0;
+    if depth == 0 || (err <= tol && !unresolved) {
+        out.add(fine);
+        return;
+    }
+    for (k, p) in kids.iter().zip(parts) {
+        adaptive(k, p, w, sc, tol / 4.0, depth - 1, out);
+    }
+}
+
+/// Smallest density exponent over a convex polygon: 0 at the centre if inside, else the
+/// minimum over its edges (a 1-D quadratic on each).
+fn min_exponent(poly: &[P2], g: &Gaussian) -> f64 {
+    if mechanics::geometry::contains(poly, g.center) {
+        return 0.0;
+    }
+    let n = poly.len();
+    let mut best = f64::INFINITY;
+    for i in 0..n {
+        let (p, q) = (poly[i], poly[(i + 1) % n]);
+        let (e0, e1, em) = (g.exponent(p), g.exponent(q), g.exponent(mid(p, q)));
+        // E(t) = e0 + βt + αt² through the three samples.
+        let alpha = 2.0 * (e0 + e1 - 2.0 * em);
+        let beta = e1 - e0 - alpha;
+        let t = if alpha > 0.0 { (-beta / (2.0 * alpha)).clamp(0.0, 1.0) } else { 0.0 };
+        best = best.min(e0 + beta * t + alpha * t * t).min(e0).min(e1);
+    }
+    best
+}
+
+/// Moments of the density over a convex polygon (vertices in order, either winding).
+pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
+    let mut m = Moments::default();
+    if poly.len() < 3 {
+        return m;
+    }
+    let shift = min_exponent(poly, g);
+    let w = |q: P2| (shift - g.exponent(q)).exp();
+    let sc = Scale { g, shift, h: g.sigma_x.min(g.sigma_y) };
+    let total: f64 = (1..poly.len() - 1).map(|i| area(&[poly[0], poly[i], poly[i + 1]])).sum();
+    // Absolute tolerance: a billionth of the cell's largest possible mass (weight ≤ 1).
+    let tol = 1e-9 * total.max(1e-12);
+    for i in 1..poly.len() - 1 {
+        let t = [poly[0], poly[i], poly[i + 1]];
+        let coarse = rule(&t, &w);
+        adaptive(&t, coarse, &w, &sc, tol, 12, &mut m);
+    }
+    m
+}
+
+/// The weighted centroid C_V of a convex cell, thesis (4.1); `None` for a cell without
+/// area.
+pub fn centroid(poly: &[P2], g: &Gaussian) -> Option<P2> {
+    let m = moments(poly, g);
+    (m.mass > 0.0 && m.mass.is_finite()).then(|| [m.mx / m.mass, m.my / m.mass])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(x0: f64, y0: f64, s: f64) -> Vec<P2> {
+        vec![[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]]
+    }
+
+    #[test]
+    fn uniform_density_gives_the_area_centroid() {
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: 1e6, sigma_y: 1e6, theta: 0.3 };
+        let c = centroid(&square(1.0, 2.0, 0.5), &g).unwrap();
+        assert!((c[0] - 1.25).abs() < 1e-12 && (c[1] - 2.25).abs() < 1e-12, "{c:?}");
+        let tri = vec![[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]];
+        let c = centroid(&tri, &g).unwrap();
+        assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_gaussian_over_a_large_cell_gives_its_mean() {
+        let g = Gaussian { center: [0.3, -0.2], sigma_x: 0.1, sigma_y: 0.05, theta: 0.9 };
+        let c = centroid(&square(-3.0, -3.0, 6.0), &g).unwrap();
+        assert!((c[0] - 0.3).abs() < 1e-9 && (c[1] + 0.2).abs() < 1e-9, "{c:?}");
+        // Its mass is the Gaussian's integral π/√det B.
+        let (a, b, cc) = g.b();
+        let m = moments(&square(-3.0, -3.0, 6.0), &g).mass;
+        assert!((m - std::f64::consts::PI / (a * cc - b * b).sqrt()).abs() < 1e-9 * m);
+    }
+
+    /// A cell cut by Q: the half-plane x ≥ 0 of an axis-aligned Gaussian centred at 0.
+    /// Its centroid is at x = σ√(2/π) (half-normal mean), y = 0.
+    #[test]
+    fn a_cell_cut_through_the_peak() {
+        let s = 0.1;
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: s, sigma_y: 0.2, theta: 0.0 };
+        let c = centroid(&[[0.0, -2.0], [2.0, -2.0], [2.0, 2.0], [0.0, 2.0]], &g).unwrap();
+        assert!((c[0] - s * (2.0 / std::f64::consts::PI).sqrt()).abs() < 1e-9, "{c:?}");
+        assert!(c[1].abs() < 1e-9, "{c:?}");
+    }
+
+    /// Against an independent method: a fine midpoint sum over a far, off-centre triangle.
+    #[test]
+    fn agrees_with_brute_force_and_survives_far_cells() {
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: 0.1, sigma_y: 0.1, theta: 0.0 };
+        let tri = vec![[0.2, 0.1], [0.6, 0.2], [0.3, 0.5]];
+        let c = centroid(&tri, &g).unwrap();
+        let (mut m, mut mx, mut my) = (0.0, 0.0, 0.0);
+        let n = 2000;
+        for i in 0..n {
+            for j in 0..n {
+                let q = [0.2 + 0.4 * (i as f64 + 0.5) / n as f64, 0.1 + 0.4 * (j as f64 + 0.5) / n as f64];
+                if mechanics::geometry::contains(&tri, q) {
+                    let w = g.value(q);
+                    m += w;
+                    mx += w * q[0];
+                    my += w * q[1];
+                }
+            }
+        }
+        assert!((c[0] - mx / m).abs() < 2e-4 && (c[1] - my / m).abs() < 2e-4, "{c:?} vs {:?}", [mx / m, my / m]);
+        // 10 m away (exponent 5000): still a finite centroid inside the triangle.
+        let far = Gaussian { center: [-10.0, 0.0], ..g };
+        let c = centroid(&tri, &far).unwrap();
+        assert!(mechanics::geometry::contains(&tri, c) || mechanics::geometry::dist_to_boundary(&tri, c) < 1e-9, "{c:?}");
+        assert!(c[0] < 0.25, "pulled to the near corner: {c:?}");
+    }
+}
