@@ -50,6 +50,60 @@ pub fn plant_tick_ms(n: usize, ticks: usize) -> f64 {
     median(t)
 }
 
+/// A scenario text with `n` robots gathered on a sunflower spiral (about 0.1 m apart) in a
+/// 6 m x 6 m arena: the outer robots' cells reach the walls, as in a swarm run.
+pub fn cluster_scenario(n: usize) -> String {
+    let mut s = "name = \"cluster\"\n[arena]\nx = [-3.0, 3.0]\ny = [-3.0, 3.0]\n[task]\nmode = \"goto\"\n".to_string();
+    for k in 0..n {
+        let r = 0.055 * (k as f64 + 0.5).sqrt();
+        let t = k as f64 * 2.399_963;
+        let (x, y) = (r * t.cos(), r * t.sin());
+        s += &format!("[[robots]]\npose = [{x}, {y}, {t}]\ngoal = [{x}, {y}]\n");
+    }
+    s
+}
+
+/// Median wall time of one agent's coverage step (Voronoi cell + weighted centroid +
+/// feedback linearization) with `n` robots in the frame: a swarm gathered round a density.
+pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
+    use agent::coverage::{Coverage, SwarmParams};
+    let sc = protocol::scenario::parse("bench", &cluster_scenario(n)).expect("bench scenario");
+    let half = sc.arena.x[1];
+    let mut cov = Coverage::new(sc.robot_model.diff_drive(), 0.02, [-half, half, -half, half]);
+    let f = {
+        let mut p = Plant::new(&sc);
+        p.step();
+        p.frame()
+    };
+    let d = protocol::Density {
+        seq: 0,
+        time_s: 0.0,
+        center: [0.05, 0.02],
+        sigma_x: 0.1,
+        sigma_y: 0.075,
+        theta: 0.4,
+        mean: [0.0, 0.0],
+    };
+    let params = SwarmParams {
+        object: 0,
+        target: None,
+        r_man: 0.25,
+        sigma_x: 0.1,
+        sigma_y: 0.075,
+        dt_s: 0.1,
+        gain: 1.0,
+        targets: &[],
+    };
+    let mut t = Vec::with_capacity(repeats);
+    for k in 0..repeats {
+        let me = (k * 7919) % n;
+        let s = Instant::now();
+        std::hint::black_box(cov.step(me, &f, &params, Some(&d)));
+        t.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    median(t)
+}
+
 /// Lockstep figures of a whole run: (ticks/s, real-time factor, round trip median ms,
 /// round trip p99 ms), medians over `repeats` runs.
 pub async fn lockstep(
@@ -95,6 +149,11 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
             ms * 1e3 / n as f64
         );
         eprintln!("plant {n}: {ms:.3} ms");
+    }
+    for n in [8usize, 20, 100, 1000] {
+        let us = coverage_step_us(n, if quick { 50 } else { 400 });
+        out += &format!("| agent coverage step (cell + centroid), {n} robots in the frame | {us:.1} µs |\n");
+        eprintln!("coverage {n}: {us:.1} µs");
     }
     let tmp = std::env::temp_dir().join(format!("pushswarm-bench-{}", std::process::id()));
     let goto20 = scenarios.join("goto-20.toml");

@@ -99,6 +99,8 @@ enum Cmd {
         #[arg(long)]
         quick: bool,
     },
+    /// Only the agent coverage-step benchmark.
+    BenchCoverage,
     /// Write the JSON Schemas of every message into a folder.
     Schema { dir: PathBuf },
 }
@@ -225,6 +227,12 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(e),
         },
+        Cmd::BenchCoverage => {
+            for n in [8usize, 20, 100, 1000] {
+                println!("coverage step, {n} robots: {:.1} µs", pushswarm::bench::coverage_step_us(n, 400));
+            }
+            ExitCode::SUCCESS
+        }
         Cmd::Schema { dir } => {
             if let Err(e) = write_schemas(&dir) {
                 return fail(e);

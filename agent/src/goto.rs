@@ -25,6 +25,22 @@ impl GotoState {
     }
 }
 
+/// Wheel speeds that drive the axle centre towards `target` as a single integrator:
+/// u = k (target − p), capped at `cap`, through the feedback linearization about the
+/// point b ahead. With the controlled point's target b ahead of `target` along the current
+/// heading, ṗ_B = u drives p itself there: |target − p|² decreases at rate 2k (e·heading)²,
+/// and ω turns the heading to e.
+pub fn drive_to(p: &Pose2, target: [f64; 2], k: f64, cap: f64, b: f64, drive: &DiffDrive) -> (f64, f64) {
+    let e = [target[0] - p.x, target[1] - p.y];
+    let mut u = [k * e[0], k * e[1]];
+    let n = u[0].hypot(u[1]);
+    if n > cap {
+        u = [u[0] * cap / n, u[1] * cap / n];
+    }
+    let (v, w) = feedback_linearize(p.theta, u, b);
+    drive.wheels(v, w)
+}
+
 pub struct GotoOutput {
     /// Wheel speeds (left, right), rad/s, before saturation.
     pub wheels: (f64, f64),
@@ -41,21 +57,6 @@ pub struct Goto {
 impl Goto {
     pub fn new(params: GotoParams, drive: DiffDrive) -> Self {
         Self { params, drive, state: GotoState::Driving }
-    }
-
-    /// Single-integrator velocity for the axle centre: u = k (goal − p), capped at the
-    /// behaviour's speed. With the controlled point B a distance b ahead and its target
-    /// b ahead of the goal along the current heading, ṗ_B = u drives p itself to the
-    /// goal: |goal − p|² decreases at rate 2k (e·heading)², and ω turns the heading to e.
-    fn velocity(&self, p: &Pose2, goal: [f64; 2]) -> [f64; 2] {
-        let e = [goal[0] - p.x, goal[1] - p.y];
-        let mut u = [self.params.gain * e[0], self.params.gain * e[1]];
-        let cap = self.params.speed_fraction * self.drive.max_speed();
-        let n = u[0].hypot(u[1]);
-        if n > cap {
-            u = [u[0] * cap / n, u[1] * cap / n];
-        }
-        u
     }
 
     pub fn step(&mut self, p: &Pose2, goal: &RobotGoal, tol: f64, heading_tol: f64) -> GotoOutput {
@@ -81,9 +82,8 @@ impl Goto {
         }
         let wheels = match self.state {
             GotoState::Driving => {
-                let u = self.velocity(p, [goal.x, goal.y]);
-                let (v, w) = feedback_linearize(p.theta, u, self.params.lookahead_m);
-                self.drive.wheels(v, w)
+                let cap = self.params.speed_fraction * self.drive.max_speed();
+                drive_to(p, [goal.x, goal.y], self.params.gain, cap, self.params.lookahead_m, &self.drive)
             }
             GotoState::Turning => {
                 let err = wrap_angle(goal.theta.unwrap_or(p.theta) - p.theta);

@@ -1,12 +1,14 @@
 //! One robot's behaviour as pure step functions (DESIGN.md §3): given the world frame
 //! and the task, produce the wheel command and the status. No transport, no clock.
 
+pub mod coverage;
 pub mod goto;
 
+use coverage::{Coverage, SwarmParams};
 use goto::Goto;
 use mechanics::kinematics::DiffDrive;
 use protocol::scenario::Scenario;
-use protocol::{AgentStatus, Task, TaskKind, WheelCommand, WorldFrame};
+use protocol::{AgentStatus, Density, Task, TaskKind, WheelCommand, WorldFrame};
 
 /// The agent of robot `id`.
 pub struct Agent {
@@ -14,6 +16,7 @@ pub struct Agent {
     drive: DiffDrive,
     steps_per_rev: u32,
     goto: Goto,
+    coverage: Coverage,
 }
 
 /// Rounds a wheel speed to the motor's resolution: e-puck steppers take whole steps/s.
@@ -25,11 +28,13 @@ pub fn quantize(rad_s: f64, steps_per_rev: u32) -> f64 {
 impl Agent {
     pub fn new(id: u32, scenario: &Scenario) -> Self {
         let drive = scenario.robot_model.diff_drive();
+        let a = &scenario.arena;
         Self {
             id,
             drive,
             steps_per_rev: scenario.robot_model.steps_per_rev,
             goto: Goto::new(scenario.controller.goto.clone(), drive),
+            coverage: Coverage::new(drive, scenario.controller.goto.lookahead_m, [a.x[0], a.x[1], a.y[0], a.y[1]]),
         }
     }
 
@@ -37,10 +42,39 @@ impl Agent {
         self.id
     }
 
-    /// One tick: the command answering `frame` under `task`.
-    pub fn step(&mut self, frame: &WorldFrame, task: &Task, rejected: u64) -> (WheelCommand, AgentStatus) {
+    /// Whether this task needs the coordinator's density for a frame.
+    pub fn needs_density(task: &Task) -> bool {
+        matches!(task.kind, TaskKind::Swarm { consensus: false, .. })
+    }
+
+    /// One tick: the command answering `frame` under `task` (and the density of this tick
+    /// in a swarm task with a coordinator-computed mean).
+    pub fn step(
+        &mut self,
+        frame: &WorldFrame,
+        task: &Task,
+        density: Option<&Density>,
+        rejected: u64,
+    ) -> (WheelCommand, AgentStatus) {
         let me = frame.robot(self.id);
+        let mut beacon = None;
         let (wheels, behaviour, state, distance) = match (&task.kind, me) {
+            (TaskKind::Swarm { object, targets, active, r_man, sigma_x, sigma_y, dt_s, gain, .. }, Some(_)) => {
+                let idx = frame.robots.iter().position(|r| r.id == self.id).unwrap_or(0);
+                let p = SwarmParams {
+                    object: *object,
+                    target: targets.get(*active).copied(),
+                    r_man: *r_man,
+                    sigma_x: *sigma_x,
+                    sigma_y: *sigma_y,
+                    dt_s: *dt_s,
+                    gain: *gain,
+                    targets,
+                };
+                let out = self.coverage.step(idx, frame, &p, density);
+                beacon = out.beacon;
+                (out.wheels, "coverage", out.state, out.distance)
+            }
             (TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad }, Some(me)) => {
                 match goals.iter().find(|g| g.robot == self.id) {
                     Some(goal) => {
@@ -61,6 +95,7 @@ impl Agent {
             robot: self.id,
             left_rad_s: quantize(l, self.steps_per_rev),
             right_rad_s: quantize(r, self.steps_per_rev),
+            beacon,
         };
         let status = AgentStatus {
             seq: frame.seq,

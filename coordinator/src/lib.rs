@@ -1,17 +1,21 @@
 //! The task layer as a pure step function: it turns the scenario into the task, watches
-//! the frames, decides success or failure and builds the run summary.
+//! the frames, steers the swarm's density (thesis §4.2.2: direction law, potential field),
+//! advances targets, decides success or failure and builds the run summary.
 
 use mechanics::kinematics::wrap_angle;
-use protocol::scenario::{Scenario, TaskSpec};
-use protocol::{RobotGoal, RunSummary, TargetResult, Task, TaskKind, TickAck, WorldFrame};
+use protocol::scenario::{MeanSource, Scenario, TaskSpec};
+use protocol::{Density, RobotGoal, RunSummary, TargetResult, Task, TaskKind, TickAck, WorldFrame};
 use serde_json::{json, Map, Value};
+use swarm::potential::{self, Field};
 
 pub struct Coordinator {
     sc: Scenario,
+    /// When each target (robot goal or object target) was first reached.
     reached: Vec<Option<f64>>,
     summary: Option<RunSummary>,
     current: TaskKind,
     version: u64,
+    consensus_error: Vec<f64>,
 }
 
 /// What the coordinator publishes after frame k.
@@ -20,16 +24,37 @@ pub struct CoordinatorStep {
     pub ack: TickAck,
     /// The new task, when it changed.
     pub task: Option<Task>,
+    /// The density of tick k + 1 (swarm task, coordinator-computed mean).
+    pub density: Option<Density>,
     /// Set once, when the run ends.
     pub summary: Option<RunSummary>,
 }
 
+fn mean(frame: &WorldFrame) -> [f64; 2] {
+    let n = frame.robots.len().max(1) as f64;
+    [frame.robots.iter().map(|r| r.pose.x).sum::<f64>() / n, frame.robots.iter().map(|r| r.pose.y).sum::<f64>() / n]
+}
+
 impl Coordinator {
     pub fn new(sc: Scenario) -> Self {
-        let n = sc.robots.len();
-        let mut c = Self { sc, reached: vec![None; n], summary: None, current: TaskKind::Idle, version: 1 };
-        c.current = c.kind();
+        let n = match &sc.task {
+            TaskSpec::Goto { .. } => sc.robots.len(),
+            TaskSpec::Swarm { targets, .. } => targets.len(),
+        };
+        let mut c = Self {
+            sc,
+            reached: vec![None; n],
+            summary: None,
+            current: TaskKind::Idle,
+            version: 1,
+            consensus_error: Vec::new(),
+        };
+        c.current = c.kind(0);
         c
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.sc
     }
 
     /// The task in force, stamped for tick `seq` (heartbeats, late joiners).
@@ -42,11 +67,7 @@ impl Coordinator {
         TickAck { seq: 0, time_s: 0.0, task_version: self.version }
     }
 
-    pub fn scenario(&self) -> &Scenario {
-        &self.sc
-    }
-
-    fn kind(&self) -> TaskKind {
+    fn kind(&self, active: usize) -> TaskKind {
         match &self.sc.task {
             TaskSpec::Goto { tolerance_m, heading_tolerance_rad } => TaskKind::Goto {
                 goals: self
@@ -58,12 +79,95 @@ impl Coordinator {
                 tolerance_m: *tolerance_m,
                 heading_tolerance_rad: *heading_tolerance_rad,
             },
+            TaskSpec::Swarm { targets, tolerance_m, sigma_x, sigma_y, dt_s, mean, object, gain, .. } => {
+                TaskKind::Swarm {
+                    object: *object,
+                    targets: targets.clone(),
+                    active,
+                    tolerance_m: *tolerance_m,
+                    r_man: self.r_man(),
+                    sigma_x: *sigma_x,
+                    sigma_y: *sigma_y,
+                    dt_s: *dt_s,
+                    consensus: *mean == MeanSource::Consensus,
+                    gain: *gain,
+                }
+            }
+        }
+    }
+
+    /// r_man: radius of the smallest circle enclosing the pushed object (thesis §4.2.2).
+    pub fn r_man(&self) -> f64 {
+        match &self.sc.task {
+            TaskSpec::Swarm { object, .. } => self
+                .sc
+                .objects
+                .get(*object as usize)
+                .map_or(0.0, |o| mechanics::geometry::enclosing_circle(&o.shape.outline()).1),
+            _ => 0.0,
         }
     }
 
     /// The task for tick 0, published before the first frame.
     pub fn initial_task(&self) -> Task {
         self.task(0)
+    }
+
+    /// The density for tick 0, from the scenario's initial poses.
+    pub fn initial_density(&self) -> Option<Density> {
+        let frame = WorldFrame {
+            seq: 0,
+            time_s: 0.0,
+            task_version: self.version,
+            robots: self
+                .sc
+                .robots
+                .iter()
+                .map(|r| protocol::RobotState {
+                    id: r.id,
+                    pose: protocol::Pose2::new(r.pose[0], r.pose[1], r.pose[2]),
+                    twist: Default::default(),
+                    beacon: None,
+                })
+                .collect(),
+            objects: self
+                .sc
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(i, o)| protocol::ObjectState {
+                    id: i as u32,
+                    pose: protocol::Pose2::new(o.pose[0], o.pose[1], o.pose[2]),
+                    twist: Default::default(),
+                })
+                .collect(),
+        };
+        self.density_for(&frame, 0)
+    }
+
+    /// The density of tick `seq` from a frame, when the coordinator computes the mean.
+    fn density_for(&self, frame: &WorldFrame, seq: u64) -> Option<Density> {
+        let TaskKind::Swarm { object, targets, active, r_man, sigma_x, sigma_y, dt_s, consensus: false, .. } =
+            &self.current
+        else {
+            return None;
+        };
+        let o = frame.objects.iter().find(|o| o.id == *object)?;
+        let p_o = [o.pose.x, o.pose.y];
+        let target = *targets.get(*active)?;
+        let p_mean = mean(frame);
+        let v_des = potential::direction(target, p_o);
+        let (u, _) = potential::u_swarm(p_mean, p_o, v_des, &Field::thesis(*r_man));
+        let g = potential::density(p_mean, p_o, u, *dt_s, *sigma_x, *sigma_y);
+        Some(Density {
+            seq,
+            time_s: seq as f64 * self.sc.time.tick_s,
+            center: g.center,
+            sigma_x: g.sigma_x,
+            sigma_y: g.sigma_y,
+            theta: g.theta,
+            mean: p_mean,
+        })
     }
 
     fn advance(&mut self, frame: &WorldFrame, kind: TaskKind, summary: Option<RunSummary>) -> CoordinatorStep {
@@ -76,12 +180,13 @@ impl Coordinator {
         CoordinatorStep {
             ack: TickAck { seq, time_s: seq as f64 * self.sc.time.tick_s, task_version: self.version },
             task: changed.then(|| self.task(seq)),
+            density: if summary.is_none() { self.density_for(frame, seq) } else { None },
             summary,
         }
     }
 
     /// Position and heading errors of every robot against its goal.
-    fn errors(&self, frame: &WorldFrame) -> Vec<(f64, Option<f64>)> {
+    fn goal_errors(&self, frame: &WorldFrame) -> Vec<(f64, Option<f64>)> {
         self.sc
             .robots
             .iter()
@@ -98,35 +203,95 @@ impl Coordinator {
         if self.summary.is_some() {
             return self.advance(frame, TaskKind::Done, None);
         }
-        let TaskSpec::Goto { tolerance_m, heading_tolerance_rad } = self.sc.task;
-        let errors = self.errors(frame);
-        let mut all = true;
-        for (i, (d, h)) in errors.iter().enumerate() {
-            let ok = *d <= tolerance_m && h.is_none_or(|h| h <= heading_tolerance_rad);
-            if ok && self.reached[i].is_none() {
-                self.reached[i] = Some(frame.time_s);
-            }
-            all &= ok;
-        }
         let out_of_time = frame.time_s >= self.sc.time.limit_s;
-        if !(all || out_of_time) {
-            let kind = self.current.clone();
-            return self.advance(frame, kind, None);
+        match self.sc.task.clone() {
+            TaskSpec::Goto { tolerance_m, heading_tolerance_rad } => {
+                let errors = self.goal_errors(frame);
+                let mut all = true;
+                for (i, (d, h)) in errors.iter().enumerate() {
+                    let ok = *d <= tolerance_m && h.is_none_or(|h| h <= heading_tolerance_rad);
+                    if ok && self.reached[i].is_none() {
+                        self.reached[i] = Some(frame.time_s);
+                    }
+                    all &= ok;
+                }
+                if !(all || out_of_time) {
+                    let kind = self.current.clone();
+                    return self.advance(frame, kind, None);
+                }
+                let reason = if all {
+                    "every robot at its goal".to_string()
+                } else {
+                    format!("time limit {} s", self.sc.time.limit_s)
+                };
+                let metrics = self.goto_metrics(&errors);
+                let summary = self.summarize(frame, all, reason, metrics);
+                self.summary = Some(summary.clone());
+                self.advance(frame, TaskKind::Done, Some(summary))
+            }
+            TaskSpec::Swarm {
+                targets, tolerance_m, object, mean: source, delta_path_m, delta_object_size_m, ..
+            } => {
+                let TaskKind::Swarm { active, .. } = self.current else { unreachable!("swarm scenario, swarm task") };
+                if source == MeanSource::Consensus {
+                    self.track_consensus(frame);
+                }
+                let mut active = active;
+                if let Some(o) = frame.objects.iter().find(|o| o.id == object) {
+                    if let Some(t) = targets.get(active) {
+                        if (o.pose.x - t[0]).hypot(o.pose.y - t[1]) < tolerance_m {
+                            self.reached[active] = Some(frame.time_s);
+                            active += 1;
+                        }
+                    }
+                }
+                let all = active >= targets.len();
+                if !(all || out_of_time) {
+                    let kind = self.kind(active);
+                    return self.advance(frame, kind, None);
+                }
+                let reason = if all {
+                    "every target reached".to_string()
+                } else {
+                    format!("time limit {} s at target {} of {}", self.sc.time.limit_s, active + 1, targets.len())
+                };
+                let mut metrics = Map::new();
+                if all {
+                    metrics.insert("total_time_s".into(), json!(frame.time_s));
+                    if let (Some(l), Some(s)) = (delta_path_m, delta_object_size_m) {
+                        // δ = T_M / (l_M / s_O), thesis §4.3.2.
+                        metrics.insert("delta_s".into(), json!(frame.time_s / (l / s)));
+                    }
+                }
+                metrics.insert("targets_reached".into(), json!(active.min(targets.len())));
+                metrics.insert("r_man_m".into(), json!(self.r_man()));
+                if !self.consensus_error.is_empty() {
+                    let e = &self.consensus_error;
+                    metrics.insert("consensus_error_mean_m".into(), json!(e.iter().sum::<f64>() / e.len() as f64));
+                    metrics.insert("consensus_error_max_m".into(), json!(e.iter().cloned().fold(0.0, f64::max)));
+                }
+                let summary = self.summarize(frame, all, reason, metrics);
+                self.summary = Some(summary.clone());
+                self.advance(frame, TaskKind::Done, Some(summary))
+            }
         }
-        let reason =
-            if all { "every robot at its goal".to_string() } else { format!("time limit {} s", self.sc.time.limit_s) };
-        let summary = self.summarize(frame, all, reason, &errors);
-        self.summary = Some(summary.clone());
-        self.advance(frame, TaskKind::Done, Some(summary))
     }
 
-    fn summarize(
-        &self,
-        frame: &WorldFrame,
-        success: bool,
-        reason: String,
-        errors: &[(f64, Option<f64>)],
-    ) -> RunSummary {
+    /// Consensus mode: how far the agents' estimates (their beacons) are from the mean.
+    fn track_consensus(&mut self, frame: &WorldFrame) {
+        let m = mean(frame);
+        let worst = frame
+            .robots
+            .iter()
+            .filter_map(|r| r.beacon)
+            .map(|b| (b[0] - m[0]).hypot(b[1] - m[1]))
+            .fold(None, |a: Option<f64>, e| Some(a.map_or(e, |a| a.max(e))));
+        if let Some(e) = worst {
+            self.consensus_error.push(e);
+        }
+    }
+
+    fn goto_metrics(&self, errors: &[(f64, Option<f64>)]) -> Map<String, Value> {
         let d: Vec<f64> = errors.iter().map(|e| e.0).collect();
         let mut metrics = Map::new();
         let max = d.iter().cloned().fold(0.0, f64::max);
@@ -141,10 +306,28 @@ impl Coordinator {
         if !times.is_empty() {
             metrics.insert("mean_time_to_goal_s".into(), json!(times.iter().sum::<f64>() / times.len() as f64));
         }
-        metrics.insert(
-            "robots_at_goal".into(),
-            Value::from(errors.len() - self.reached.iter().filter(|r| r.is_none()).count()),
-        );
+        metrics.insert("robots_at_goal".into(), Value::from(self.reached.iter().filter(|r| r.is_some()).count()));
+        metrics
+    }
+
+    fn target_names(&self) -> Vec<String> {
+        match &self.sc.task {
+            TaskSpec::Goto { .. } => self
+                .sc
+                .robots
+                .iter()
+                .map(|r| match r.goal {
+                    Some(g) => format!("robot {} -> ({:.3}, {:.3})", r.id, g.x, g.y),
+                    None => format!("robot {}", r.id),
+                })
+                .collect(),
+            TaskSpec::Swarm { targets, object, .. } => {
+                targets.iter().map(|t| format!("object {object} -> ({:.3}, {:.3})", t[0], t[1])).collect()
+            }
+        }
+    }
+
+    fn summarize(&self, frame: &WorldFrame, success: bool, reason: String, metrics: Map<String, Value>) -> RunSummary {
         RunSummary {
             scenario: self.sc.name.clone(),
             seed: self.sc.seed,
@@ -156,17 +339,10 @@ impl Coordinator {
             robots: self.sc.robots.len() as u32,
             processes: 0,
             targets: self
-                .sc
-                .robots
-                .iter()
+                .target_names()
+                .into_iter()
                 .zip(&self.reached)
-                .map(|(r, t)| TargetResult {
-                    name: match r.goal {
-                        Some(g) => format!("robot {} -> ({:.3}, {:.3})", r.id, g.x, g.y),
-                        None => format!("robot {}", r.id),
-                    },
-                    reached_at_s: *t,
-                })
+                .map(|(name, t)| TargetResult { name, reached_at_s: *t })
                 .collect(),
             metrics,
         }
@@ -176,7 +352,7 @@ impl Coordinator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::{Pose2, RobotState, Twist2};
+    use protocol::{ObjectState, Pose2, RobotState, Twist2};
 
     fn scenario() -> Scenario {
         protocol::scenario::parse(
@@ -194,7 +370,7 @@ mod tests {
             robots: poses
                 .iter()
                 .enumerate()
-                .map(|(i, p)| RobotState { id: i as u32, pose: *p, twist: Twist2::default() })
+                .map(|(i, p)| RobotState { id: i as u32, pose: *p, twist: Twist2::default(), beacon: None })
                 .collect(),
             objects: vec![],
         }
@@ -227,5 +403,44 @@ mod tests {
         assert!(!sum.success);
         assert!(sum.reason.contains("time limit"));
         assert_eq!(sum.targets[0].reached_at_s, None);
+    }
+
+    fn swarm() -> Scenario {
+        protocol::scenario::parse(
+            "s.toml",
+            "name = \"s\"\n[arena]\nx = [-2.0, 2.0]\ny = [-2.0, 2.0]\n[task]\nmode = \"swarm\"\ntargets = [[1.0, 0.0], [1.0, 1.0]]\nsigma_x = 0.1\nsigma_y = 0.1\ndelta_path_m = 2.0\ndelta_object_size_m = 0.4\n[[objects]]\nshape = { kind = \"rectangle\", width = 0.3, height = 0.4 }\npose = [0.0, 0.0, 0.0]\nmass = 0.5\nfloor_friction = 0.3\n[[robots]]\npose = [-0.5, 0.0]\n[[robots]]\npose = [-0.5, 0.2]\n",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn swarm_targets_advance_and_the_density_leads_the_mean() {
+        let mut c = Coordinator::new(swarm());
+        assert!((c.r_man() - 0.25).abs() < 1e-12, "half-diagonal of 0.3 x 0.4");
+        let d0 = c.initial_density().expect("a density for tick 0");
+        assert_eq!(d0.mean, [-0.5, 0.1]);
+        let mut f = frame(10, &[Pose2::new(-0.5, 0.0, 0.0), Pose2::new(-0.5, 0.2, 0.0)]);
+        f.objects = vec![ObjectState { id: 0, pose: Pose2::new(0.0, 0.0, 0.0), twist: Twist2::default() }];
+        let s = c.step(&f);
+        let d = s.density.expect("density");
+        assert_eq!(d.seq, 11);
+        // Behind the object (γ ≈ π), inside 110 % d_att: the magnetic zone pushes +x.
+        assert!(d.center[0] > d.mean[0], "{d:?}");
+        assert!(s.task.is_none());
+        // The object reaches target 1: a new task version with the next target.
+        f.seq = 11;
+        f.time_s = 0.55;
+        f.objects[0].pose = Pose2::new(0.95, 0.02, 0.0);
+        let s = c.step(&f);
+        let t = s.task.expect("target advanced");
+        assert!(matches!(t.kind, TaskKind::Swarm { active: 1, .. }));
+        f.seq = 12;
+        f.time_s = 0.6;
+        f.objects[0].pose = Pose2::new(1.0, 0.95, 0.0);
+        let s = c.step(&f);
+        let sum = s.summary.expect("all targets reached");
+        assert!(sum.success);
+        assert_eq!(sum.targets[0].reached_at_s, Some(0.55));
+        assert!((sum.metrics["delta_s"].as_f64().unwrap() - 0.6 / 5.0).abs() < 1e-12);
     }
 }

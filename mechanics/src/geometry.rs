@@ -129,6 +129,47 @@ pub fn is_convex(poly: &[P2]) -> bool {
     true
 }
 
+/// Smallest enclosing circle of a point set (centre, radius): Welzl's incremental
+/// construction; outlines have at most a few hundred points.
+pub fn enclosing_circle(points: &[P2]) -> (P2, f64) {
+    let inside = |c: P2, r: f64, p: P2| dist(c, p) <= r * (1.0 + 1e-12) + 1e-15;
+    let from2 = |a: P2, b: P2| ([(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0], dist(a, b) / 2.0);
+    let from3 = |a: P2, b: P2, c: P2| {
+        let (bx, by, cx, cy) = (b[0] - a[0], b[1] - a[1], c[0] - a[0], c[1] - a[1]);
+        let d = 2.0 * (bx * cy - by * cx);
+        if d.abs() < 1e-18 {
+            // Collinear: the circle on the widest pair.
+            let cands = [from2(a, b), from2(a, c), from2(b, c)];
+            return cands.into_iter().fold(([0.0, 0.0], -1.0), |m, x| if x.1 > m.1 { x } else { m });
+        }
+        let ux = (cy * (bx * bx + by * by) - by * (cx * cx + cy * cy)) / d;
+        let uy = (bx * (cx * cx + cy * cy) - cx * (bx * bx + by * by)) / d;
+        ([a[0] + ux, a[1] + uy], ux.hypot(uy))
+    };
+    let mut c = match points.first() {
+        Some(p) => (*p, 0.0),
+        None => return ([0.0, 0.0], 0.0),
+    };
+    for i in 1..points.len() {
+        if inside(c.0, c.1, points[i]) {
+            continue;
+        }
+        c = (points[i], 0.0);
+        for j in 0..i {
+            if inside(c.0, c.1, points[j]) {
+                continue;
+            }
+            c = from2(points[i], points[j]);
+            for k in 0..j {
+                if !inside(c.0, c.1, points[k]) {
+                    c = from3(points[i], points[j], points[k]);
+                }
+            }
+        }
+    }
+    c
+}
+
 /// Convex hull (Andrew's monotone chain), CCW, without collinear points.
 pub fn convex_hull(points: &[P2]) -> Vec<P2> {
     let mut pts = points.to_vec();
@@ -226,6 +267,18 @@ mod tests {
         assert!(!polygons_overlap(&s, &far));
         let inner = vec![[0.5, 0.5], [1.0, 0.5], [1.0, 1.0]];
         assert!(polygons_overlap(&s, &inner));
+    }
+
+    #[test]
+    fn enclosing_circles() {
+        let (c, r) = enclosing_circle(&square());
+        assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12 && (r - 2f64.sqrt()).abs() < 1e-12);
+        // An obtuse triangle: the circle on its longest side.
+        let (c, r) = enclosing_circle(&[[0.0, 0.0], [4.0, 0.0], [2.0, 0.5]]);
+        assert!((c[0] - 2.0).abs() < 1e-12 && c[1].abs() < 1e-12 && (r - 2.0).abs() < 1e-12);
+        let pts: Vec<P2> = (0..50).map(|k| [(k as f64 * 1.7).sin() * 3.0, (k as f64 * 0.9).cos() * 2.0]).collect();
+        let (c, r) = enclosing_circle(&pts);
+        assert!(pts.iter().all(|p| dist(*p, c) <= r + 1e-9));
     }
 
     #[test]

@@ -90,6 +90,9 @@ impl Validate for WorldFrame {
         time(self.time_s)?;
         for (i, r) in self.robots.iter().enumerate() {
             pose(&format!("robots[{i}].pose"), &r.pose)?;
+            if let Some(b) = r.beacon {
+                b.iter().try_for_each(|v| finite(&format!("robots[{i}].beacon"), *v))?;
+            }
             twist(&format!("robots[{i}].twist"), &r.twist)?;
         }
         for (i, o) in self.objects.iter().enumerate() {
@@ -104,7 +107,11 @@ impl Validate for WheelCommand {
     fn validate(&self) -> Result<(), String> {
         time(self.time_s)?;
         finite("left_rad_s", self.left_rad_s)?;
-        finite("right_rad_s", self.right_rad_s)
+        finite("right_rad_s", self.right_rad_s)?;
+        if let Some(b) = self.beacon {
+            b.iter().try_for_each(|v| finite("beacon", *v))?;
+        }
+        Ok(())
     }
 }
 
@@ -123,6 +130,28 @@ impl Validate for Task {
                 if let Some(t) = g.theta {
                     finite(&format!("goals[{i}].theta"), t)?;
                 }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Validate for Density {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        for (f, v) in [
+            ("center[0]", self.center[0]),
+            ("center[1]", self.center[1]),
+            ("theta", self.theta),
+            ("mean[0]", self.mean[0]),
+            ("mean[1]", self.mean[1]),
+        ] {
+            finite(f, v)?;
+        }
+        for (f, v) in [("sigma_x", self.sigma_x), ("sigma_y", self.sigma_y)] {
+            finite(f, v)?;
+            if v <= 0.0 {
+                return Err(format!("{f} must be positive"));
             }
         }
         Ok(())
@@ -206,6 +235,7 @@ mod tests {
                 id: 0,
                 pose: Pose2::new(0.1, -0.2, 0.3),
                 twist: Twist2 { vx: 0.01, vy: 0.0, omega: -0.5 },
+                beacon: Some([0.1, 0.2, 3.0]),
             }],
             objects: vec![ObjectState {
                 id: 0,
@@ -227,7 +257,7 @@ mod tests {
 
     #[test]
     fn command_and_task_round_trip() {
-        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.0 };
+        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.0, beacon: None };
         assert_eq!(decode::<WheelCommand>(&encode(&c)).unwrap(), c);
         let t = Task {
             seq: 1,
@@ -272,7 +302,8 @@ mod tests {
         let mut f = frame();
         f.time_s = -1.0;
         assert!(f.validate().is_err());
-        let c = WheelCommand { seq: 0, time_s: 0.0, robot: 0, left_rad_s: f64::INFINITY, right_rad_s: 0.0 };
+        let c =
+            WheelCommand { seq: 0, time_s: 0.0, robot: 0, left_rad_s: f64::INFINITY, right_rad_s: 0.0, beacon: None };
         assert!(c.validate().is_err());
     }
 }

@@ -28,6 +28,9 @@ impl Keys {
     pub fn task(&self) -> String {
         format!("{}/task", self.root)
     }
+    pub fn density(&self) -> String {
+        format!("{}/density", self.root)
+    }
     pub fn tick(&self) -> String {
         format!("{}/tick", self.root)
     }

@@ -34,6 +34,10 @@ pub struct RobotState {
     pub id: u32,
     pub pose: Pose2,
     pub twist: Twist2,
+    /// What the robot broadcast with its previous command (its consensus estimate
+    /// [x, y] and its neighbour count), relayed like a radio beacon; absent if none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beacon: Option<[f64; 3]>,
 }
 
 /// One movable object in a world frame.
@@ -78,6 +82,9 @@ pub struct WheelCommand {
     pub left_rad_s: f64,
     /// Right wheel angular speed, rad/s.
     pub right_rad_s: f64,
+    /// A broadcast for the neighbours, relayed in the next frame (see [`RobotState`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beacon: Option<[f64; 3]>,
 }
 
 /// A goal for one robot in a `goto` task.
@@ -99,6 +106,25 @@ pub enum TaskKind {
     /// Drive each robot to its goal (position within `tolerance_m`, heading within
     /// `heading_tolerance_rad` when a heading is given).
     Goto { goals: Vec<RobotGoal>, tolerance_m: f64, heading_tolerance_rad: f64 },
+    /// Swarm pushing (thesis ch. 4): every robot does Voronoi coverage of the density;
+    /// the object goes through `targets` in order.
+    Swarm {
+        object: u32,
+        targets: Vec<[f64; 2]>,
+        /// Index of the target being pushed to.
+        active: usize,
+        tolerance_m: f64,
+        /// Enclosing radius of the object, for the potential field.
+        r_man: f64,
+        sigma_x: f64,
+        sigma_y: f64,
+        /// Time step of (4.4), s.
+        dt_s: f64,
+        /// Agents estimate the swarm mean by consensus and make their own density.
+        consensus: bool,
+        /// Gain of u = k (C_V − p), 1/s.
+        gain: f64,
+    },
     /// The run is over: stop.
     Done,
 }
@@ -122,6 +148,22 @@ pub struct TickAck {
     pub seq: u64,
     pub time_s: f64,
     pub task_version: u64,
+}
+
+/// The task density of tick `seq`, thesis (4.2)–(4.4): computed by the coordinator
+/// from frame `seq − 1`. Key: `pushswarm/<run>/density`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Density {
+    pub seq: u64,
+    pub time_s: f64,
+    /// p_goal.
+    pub center: [f64; 2],
+    pub sigma_x: f64,
+    pub sigma_y: f64,
+    /// Θ: σ_x lies along this angle.
+    pub theta: f64,
+    /// The swarm mean p̄ it was made from.
+    pub mean: [f64; 2],
 }
 
 /// An object target pose with its tolerance. Key: `pushswarm/<run>/targets`.

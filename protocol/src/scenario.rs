@@ -334,6 +334,52 @@ pub enum TaskSpec {
         #[serde(default = "default_heading_tolerance")]
         heading_tolerance_rad: f64,
     },
+    /// Swarm pushing (thesis ch. 4): the robots cover a density that the potential field
+    /// steers round the object, pushing it through `targets`.
+    Swarm {
+        /// Object target points, in order.
+        targets: Vec<[f64; 2]>,
+        /// A target is reached when the object's centre is this close, m.
+        #[serde(default = "default_swarm_tolerance")]
+        tolerance_m: f64,
+        sigma_x: f64,
+        sigma_y: f64,
+        /// Time step of p_goal = p̄ + u_swarm dt (4.4), s.
+        #[serde(default = "default_swarm_dt")]
+        dt_s: f64,
+        /// Who computes the swarm mean: the coordinator, or every agent by consensus.
+        #[serde(default)]
+        mean: MeanSource,
+        /// Index of the pushed object.
+        #[serde(default)]
+        object: u32,
+        /// Gain of u = k (C_V − p), 1/s.
+        #[serde(default = "default_coverage_gain")]
+        gain: f64,
+        /// For the metric δ = T / (l / s) of thesis §4.3.2: the path length l, m ...
+        delta_path_m: Option<f64>,
+        /// ... and the object size s, m.
+        delta_object_size_m: Option<f64>,
+    },
+}
+
+/// Who estimates the swarm mean p̄.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MeanSource {
+    #[default]
+    Coordinator,
+    Consensus,
+}
+
+fn default_swarm_tolerance() -> f64 {
+    0.1
+}
+fn default_swarm_dt() -> f64 {
+    0.1
+}
+fn default_coverage_gain() -> f64 {
+    1.0
 }
 
 fn default_tolerance() -> f64 {
@@ -799,6 +845,42 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
                     Some(robot_spans[i].clone()),
                     format!("robots[{i}].goal"),
                     "mode \"goto\" needs a goal for every robot",
+                );
+            }
+        }
+        TaskSpec::Swarm { targets, tolerance_m, sigma_x, sigma_y, dt_s, object, gain, .. } => {
+            positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+            positive(cx, &tsp, "task.sigma_x", *sigma_x)?;
+            positive(cx, &tsp, "task.sigma_y", *sigma_y)?;
+            positive(cx, &tsp, "task.dt_s", *dt_s)?;
+            positive(cx, &tsp, "task.gain", *gain)?;
+            if targets.is_empty() {
+                return cx.err(Some(tsp), "task.targets", "a swarm task needs at least one target");
+            }
+            let Some(o) = objects.get(*object as usize) else {
+                return cx.err(
+                    Some(tsp),
+                    "task.object",
+                    format!("there is no object {object} ({} objects)", objects.len()),
+                );
+            };
+            let r_man = mechanics::geometry::enclosing_circle(&o.shape.outline()).1;
+            if let Some(i) = targets.iter().position(|t| !arena.contains(*t, r_man)) {
+                return cx.err(
+                    Some(tsp),
+                    format!("task.targets[{i}]"),
+                    format!("target {:?} is outside the arena for an object of radius {r_man:.3} m", targets[i]),
+                );
+            }
+            let inside = targets
+                .iter()
+                .enumerate()
+                .find_map(|(i, t)| obstacles.iter().position(|ob| ob.overlaps_disc(*t, 0.0)).map(|j| (i, j)));
+            if let Some((i, j)) = inside {
+                return cx.err(
+                    Some(tsp),
+                    format!("task.targets[{i}]"),
+                    format!("target {:?} is inside obstacle {j}", targets[i]),
                 );
             }
         }

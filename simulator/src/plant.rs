@@ -146,7 +146,7 @@ impl Plant {
                 .enumerate()
                 .map(|(i, r)| {
                     let (pose, twist) = self.state(r.handle);
-                    RobotState { id: i as u32, pose, twist }
+                    RobotState { id: i as u32, pose, twist, beacon: None }
                 })
                 .collect(),
             objects: self

@@ -8,7 +8,7 @@ use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
 use agent::Agent;
 use protocol::keys::Keys;
-use protocol::{encode, RejectCounter, Task, WorldFrame};
+use protocol::{encode, Density, RejectCounter, Task, WorldFrame};
 use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
@@ -22,6 +22,8 @@ struct State {
     /// Recent tasks by version (lockstep frames name the version they run under).
     tasks: std::collections::BTreeMap<u64, Task>,
     pending: Option<WorldFrame>,
+    /// Recent densities by tick (swarm task, coordinator-computed mean).
+    densities: std::collections::BTreeMap<u64, Density>,
     last_state: String,
     answered: u64,
     cmd: Publisher<'static>,
@@ -50,6 +52,16 @@ impl State {
         }
     }
 
+    fn on_density(&mut self, key: &str, bytes: &[u8]) {
+        if let Some(d) = self.rejects.decode::<Density>(key, bytes) {
+            self.densities.insert(d.seq, d);
+            while self.densities.len() > 8 {
+                self.densities.pop_first();
+            }
+            self.act();
+        }
+    }
+
     /// Lockstep: frame k is answered under exactly the task version it names (the one
     /// the coordinator computed from frame k − 1), so every run sees the same inputs.
     /// Real time: the newest frame under the newest task.
@@ -60,7 +72,20 @@ impl State {
             Clock::Realtime => self.tasks.last_key_value().map(|(_, t)| t),
         };
         let Some(t) = t else { return };
-        let (c, st) = self.agent.step(f, t, self.rejects.count());
+        // A swarm task with the coordinator's mean also needs the density of this tick.
+        let d = if Agent::needs_density(t) {
+            let d = match self.clock {
+                Clock::Lockstep => self.densities.get(&f.seq),
+                Clock::Realtime => self.densities.last_key_value().map(|(_, d)| d),
+            };
+            match d {
+                Some(d) => Some(d),
+                None => return,
+            }
+        } else {
+            None
+        };
+        let (c, st) = self.agent.step(f, t, d, self.rejects.count());
         let seq = f.seq;
         self.pending = None;
         self.answered += 1;
@@ -92,6 +117,7 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         clock,
         tasks: Default::default(),
         pending: None,
+        densities: Default::default(),
         last_state: String::new(),
         answered: 0,
         cmd: bus::publisher(&s, keys.cmd(id)).await?,
@@ -115,6 +141,15 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         .callback(move |sample| {
             if let Ok(mut g) = st.lock() {
                 g.on_task(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await?;
+    let st = state.clone();
+    let _densities = s
+        .declare_subscriber(keys.density())
+        .callback(move |sample| {
+            if let Ok(mut g) = st.lock() {
+                g.on_density(sample.key_expr().as_str(), &sample.payload().to_bytes());
             }
         })
         .await?;

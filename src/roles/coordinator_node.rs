@@ -20,6 +20,7 @@ struct State {
     rejects: RejectCounter,
     task: Publisher<'static>,
     tick: Publisher<'static>,
+    density: Publisher<'static>,
     summary: Publisher<'static>,
     done: Option<tokio::sync::mpsc::UnboundedSender<Result<RunSummary, String>>>,
 }
@@ -40,6 +41,9 @@ impl State {
                 r = r.and(self.task.put(encode(&self.c.task(step.ack.seq))).wait())
             }
             None => {}
+        }
+        if let Some(d) = &step.density {
+            r = r.and(self.density.put(encode(d)).wait());
         }
         r = r.and(self.tick.put(encode(&step.ack)).wait());
         let outcome = match (r, step.summary) {
@@ -73,6 +77,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         rejects: RejectCounter::default(),
         task: bus::publisher(&s, keys.task()).await?,
         tick: bus::publisher(&s, keys.tick()).await?,
+        density: bus::publisher(&s, keys.density()).await?,
         summary: bus::publisher(&s, keys.summary()).await?,
         done: Some(done_tx),
     }));
@@ -120,6 +125,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     {
         let g = state.lock().map_err(|_| "coordinator state poisoned")?;
         g.task.put(encode(&g.c.initial_task())).wait()?;
+        if let Some(d) = g.c.initial_density() {
+            g.density.put(encode(&d)).wait()?;
+        }
         g.tick.put(encode(&g.c.initial_ack())).wait()?;
     }
     match done_rx.recv().await {

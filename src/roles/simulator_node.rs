@@ -34,6 +34,8 @@ struct Tick {
     watchdog: Watchdog,
     /// This tick's command per robot (lockstep), or the newest one (real time).
     cmds: Vec<Option<[f64; 2]>>,
+    /// Each robot's newest broadcast, relayed in the next frame.
+    beacons: Vec<Option<[f64; 3]>>,
     task_version: u64,
     last_answer: Instant,
     summary: bool,
@@ -62,11 +64,13 @@ impl Tick {
                     return false;
                 }
                 *slot = Some([c.left_rad_s, c.right_rad_s]);
+                self.beacons[c.robot as usize] = c.beacon;
                 self.last_answer = Instant::now();
                 matches!(self.lockstep.gate(self.now()), Gate::Step { .. })
             }
             Clock::Realtime => {
                 *slot = Some([c.left_rad_s, c.right_rad_s]);
+                self.beacons[c.robot as usize] = c.beacon;
                 let now = self.now();
                 self.watchdog.fed(c.robot, now);
                 false
@@ -110,6 +114,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         lockstep: Lockstep::new(scenario.time.lockstep_timeout_s),
         watchdog: Watchdog::new(n, scenario.time.watchdog_s),
         cmds: vec![None; n],
+        beacons: vec![None; n],
         task_version: 0,
         last_answer: Instant::now(),
         summary: false,
@@ -192,6 +197,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         {
             let mut g = tick.lock().map_err(|_| "poisoned")?;
             frame.task_version = if clock == Clock::Lockstep { g.task_version } else { 0 };
+            for (r, b) in frame.robots.iter_mut().zip(&g.beacons) {
+                r.beacon = *b;
+            }
             let now = g.now();
             g.lockstep.begin(k, now);
             if clock == Clock::Lockstep {

@@ -79,7 +79,7 @@ fn adaptive(t: &[P2; 3], coarse: Moments, w: &impl Fn(P2) -> f64, sc: &Scale, to
         fine.add(p);
     }
     let err = (fine.mass - coarse.mass).abs() + (fine.mx - coarse.mx).abs() + (fine.my - coarse.my).abs();
-    let unresolved = max_edge(t) > sc.h && min_exponent(t, sc.g) - sc.shift < 30.0;
+    let unresolved = max_edge(t) > sc.h && min_exponent(t, sc.g) - sc.shift < NEGLIGIBLE;
     if depth == 0 || (err <= tol && !unresolved) {
         out.add(fine);
         return;
@@ -109,6 +109,35 @@ fn min_exponent(poly: &[P2], g: &Gaussian) -> f64 {
     best
 }
 
+/// Weights below exp(−NEGLIGIBLE) of the cell's largest are left out: the relative error
+/// is below e^−25 ≈ 1e−11 times the ratio of the cell's area to the resolved region's.
+const NEGLIGIBLE: f64 = 25.0;
+
+/// Clips a convex polygon to an axis-aligned box.
+fn clip_box(poly: &[P2], lo: P2, hi: P2) -> Vec<P2> {
+    let mut cur = poly.to_vec();
+    // (axis, bound, keep below?)
+    for (k, b, below) in [(0, hi[0], true), (0, lo[0], false), (1, hi[1], true), (1, lo[1], false)] {
+        let inside = |p: &P2| if below { p[k] <= b } else { p[k] >= b };
+        let mut next = Vec::with_capacity(cur.len() + 2);
+        for i in 0..cur.len() {
+            let (p, q) = (cur[i], cur[(i + 1) % cur.len()]);
+            if inside(&p) {
+                next.push(p);
+            }
+            if inside(&p) != inside(&q) {
+                let t = (b - p[k]) / (q[k] - p[k]);
+                next.push([p[0] + (q[0] - p[0]) * t, p[1] + (q[1] - p[1]) * t]);
+            }
+        }
+        cur = next;
+        if cur.len() < 3 {
+            return Vec::new();
+        }
+    }
+    cur
+}
+
 /// Moments of the density over a convex polygon (vertices in order, either winding).
 pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
     let mut m = Moments::default();
@@ -116,8 +145,24 @@ pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
         return m;
     }
     let shift = min_exponent(poly, g);
+    // Only the part of the cell inside the box round the ellipse {exponent ≤ shift + 25}
+    // carries weight: integrate that.
+    let (a, b, c) = g.b();
+    let det = a * c - b * b;
+    let level = shift + NEGLIGIBLE;
+    let (hx, hy) = ((level * c / det).sqrt(), (level * a / det).sqrt());
+    let clipped;
+    let poly = if hx.is_finite() && hy.is_finite() {
+        clipped = clip_box(poly, [g.center[0] - hx, g.center[1] - hy], [g.center[0] + hx, g.center[1] + hy]);
+        if clipped.len() < 3 {
+            return m;
+        }
+        &clipped[..]
+    } else {
+        poly
+    };
     let w = |q: P2| (shift - g.exponent(q)).exp();
-    let sc = Scale { g, shift, h: g.sigma_x.min(g.sigma_y) };
+    let sc = Scale { g, shift, h: 2.0 * g.sigma_x.min(g.sigma_y) };
     let total: f64 = (1..poly.len() - 1).map(|i| area(&[poly[0], poly[i], poly[i + 1]])).sum();
     // Absolute tolerance: a billionth of the cell's largest possible mass (weight ≤ 1).
     let tol = 1e-9 * total.max(1e-12);
@@ -199,7 +244,10 @@ mod tests {
         // 10 m away (exponent 5000): still a finite centroid inside the triangle.
         let far = Gaussian { center: [-10.0, 0.0], ..g };
         let c = centroid(&tri, &far).unwrap();
-        assert!(mechanics::geometry::contains(&tri, c) || mechanics::geometry::dist_to_boundary(&tri, c) < 1e-9, "{c:?}");
+        assert!(
+            mechanics::geometry::contains(&tri, c) || mechanics::geometry::dist_to_boundary(&tri, c) < 1e-9,
+            "{c:?}"
+        );
         assert!(c[0] < 0.25, "pulled to the near corner: {c:?}");
     }
 }

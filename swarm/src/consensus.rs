@@ -59,14 +59,22 @@ mod tests {
             let pos: Vec<P2> = (0..n).map(|i| [i as f64 + 0.1 * t, (i * i) as f64 * 0.1]).collect();
             let mut next = Vec::new();
             for i in 0..n {
-                let nb: Vec<Beacon> = if prev.is_empty() { vec![] } else { [i.wrapping_sub(1), i + 1].iter().filter(|&&j| j < n).map(|&j| prev[j]).collect() };
+                let nb: Vec<Beacon> = if prev.is_empty() {
+                    vec![]
+                } else {
+                    [i.wrapping_sub(1), i + 1].iter().filter(|&&j| j < n).map(|&j| prev[j]).collect()
+                };
                 let x = agents[i].step(pos[i], deg(i), &nb);
                 next.push(Beacon { estimate: x, degree: deg(i) });
             }
-            let mean = [pos.iter().map(|p| p[0]).sum::<f64>() / n as f64, pos.iter().map(|p| p[1]).sum::<f64>() / n as f64];
+            let mean =
+                [pos.iter().map(|p| p[0]).sum::<f64>() / n as f64, pos.iter().map(|p| p[1]).sum::<f64>() / n as f64];
             err = next.iter().map(|b| (b.estimate[0] - mean[0]).hypot(b.estimate[1] - mean[1])).fold(0.0, f64::max);
             // The average of the estimates is the true mean at every tick.
-            let avg = [next.iter().map(|b| b.estimate[0]).sum::<f64>() / n as f64, next.iter().map(|b| b.estimate[1]).sum::<f64>() / n as f64];
+            let avg = [
+                next.iter().map(|b| b.estimate[0]).sum::<f64>() / n as f64,
+                next.iter().map(|b| b.estimate[1]).sum::<f64>() / n as f64,
+            ];
             assert!((avg[0] - mean[0]).abs() < 1e-9 && (avg[1] - mean[1]).abs() < 1e-9);
             prev = next;
         }

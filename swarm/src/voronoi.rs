@@ -60,9 +60,11 @@ pub fn cell_into(i: usize, points: &[P2], arena: [f64; 4], ws: &mut Workspace, o
     ws.a.clear();
     ws.a.extend([([x0, y0], None), ([x1, y0], None), ([x1, y1], None), ([x0, y1], None)]);
     ws.order.clear();
-    ws.order.extend(points.iter().enumerate().filter(|(j, _)| *j != i).map(|(j, q)| ((q[0] - p[0]).hypot(q[1] - p[1]), j)));
+    ws.order
+        .extend(points.iter().enumerate().filter(|(j, _)| *j != i).map(|(j, q)| ((q[0] - p[0]).hypot(q[1] - p[1]), j)));
     ws.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let radius = |poly: &[(P2, Option<usize>)]| poly.iter().map(|(v, _)| (v[0] - p[0]).hypot(v[1] - p[1])).fold(0.0, f64::max);
+    let radius =
+        |poly: &[(P2, Option<usize>)]| poly.iter().map(|(v, _)| (v[0] - p[0]).hypot(v[1] - p[1])).fold(0.0, f64::max);
     let mut r = radius(&ws.a);
     for k in 0..ws.order.len() {
         let (d, j) = ws.order[k];
@@ -124,11 +126,13 @@ mod tests {
     #[test]
     fn cells_tile_the_arena() {
         // A pseudo-random cloud: the cells' areas add up to Q's.
-        let pts: Vec<P2> = (0..40).map(|k| {
-            let t = k as f64 * 2.399_963;
-            let r = 0.9 * ((k as f64 + 0.5) / 40.0).sqrt();
-            [r * t.cos(), r * t.sin()]
-        }).collect();
+        let pts: Vec<P2> = (0..40)
+            .map(|k| {
+                let t = k as f64 * 2.399_963;
+                let r = 0.9 * ((k as f64 + 0.5) / 40.0).sqrt();
+                [r * t.cos(), r * t.sin()]
+            })
+            .collect();
         let mut ws = Workspace::default();
         let total: f64 = (0..pts.len()).map(|i| signed_area(&cell(i, &pts, Q, &mut ws).polygon)).sum();
         assert!((total - 4.0).abs() < 1e-9, "{total}");

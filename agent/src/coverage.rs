@@ -1,0 +1,111 @@
+//! The `coverage` behaviour (thesis §4.2.1): the robot computes its own Voronoi cell from
+//! its neighbours' positions in the frame, clipped to the arena Q, the weighted centroid
+//! C_V of the density over it (4.1)–(4.3), and moves as a single integrator with
+//! u = −k (p − C_V), saturated, through the feedback-linearization layer. In consensus
+//! mode it also estimates the swarm mean and makes the density itself (4.4).
+
+use crate::goto::drive_to;
+use mechanics::kinematics::DiffDrive;
+use mechanics::P2;
+use protocol::{Density, Pose2, WorldFrame};
+use swarm::centroid::centroid;
+use swarm::consensus::{Beacon, Consensus};
+use swarm::density::Gaussian;
+use swarm::potential::{self, Field};
+use swarm::voronoi::{cell_into, Cell, Workspace};
+
+/// The swarm task's parameters an agent needs.
+#[derive(Debug, Clone, Copy)]
+pub struct SwarmParams<'a> {
+    pub object: u32,
+    pub target: Option<[f64; 2]>,
+    pub r_man: f64,
+    pub sigma_x: f64,
+    pub sigma_y: f64,
+    pub dt_s: f64,
+    pub gain: f64,
+    pub targets: &'a [[f64; 2]],
+}
+
+pub struct CoverageOutput {
+    pub wheels: (f64, f64),
+    pub state: &'static str,
+    /// Distance to the cell's centroid.
+    pub distance: Option<f64>,
+    /// The broadcast for the neighbours (consensus mode).
+    pub beacon: Option<[f64; 3]>,
+}
+
+pub struct Coverage {
+    drive: DiffDrive,
+    lookahead: f64,
+    arena: [f64; 4],
+    points: Vec<P2>,
+    ws: Workspace,
+    cell: Cell,
+    consensus: Consensus,
+}
+
+impl Coverage {
+    pub fn new(drive: DiffDrive, lookahead: f64, arena: [f64; 4]) -> Self {
+        Self {
+            drive,
+            lookahead,
+            arena,
+            points: Vec::new(),
+            ws: Workspace::default(),
+            cell: Cell::default(),
+            consensus: Consensus::default(),
+        }
+    }
+
+    /// One tick for robot `me` (its index in the frame). `density` is the coordinator's;
+    /// with `None` the agent runs consensus and makes its own.
+    pub fn step(
+        &mut self,
+        me: usize,
+        frame: &WorldFrame,
+        p: &SwarmParams,
+        density: Option<&Density>,
+    ) -> CoverageOutput {
+        self.points.clear();
+        self.points.extend(frame.robots.iter().map(|r| [r.pose.x, r.pose.y]));
+        cell_into(me, &self.points, self.arena, &mut self.ws, &mut self.cell);
+        let pose: &Pose2 = &frame.robots[me].pose;
+        let here = [pose.x, pose.y];
+        let (g, beacon) = match density {
+            Some(d) => (Gaussian { center: d.center, sigma_x: d.sigma_x, sigma_y: d.sigma_y, theta: d.theta }, None),
+            None => {
+                let neighbours: Vec<Beacon> = self
+                    .cell
+                    .neighbours
+                    .iter()
+                    .filter_map(|&j| frame.robots.get(j).and_then(|r| r.beacon))
+                    .map(|b| Beacon { estimate: [b[0], b[1]], degree: b[2] as usize })
+                    .collect();
+                let degree = self.cell.neighbours.len();
+                let est = self.consensus.step(here, degree, &neighbours);
+                let Some(o) = frame.objects.iter().find(|o| o.id == p.object) else {
+                    return CoverageOutput { wheels: (0.0, 0.0), state: "no_object", distance: None, beacon: None };
+                };
+                let p_o = [o.pose.x, o.pose.y];
+                let v_des = p.target.map_or([0.0, 0.0], |t| potential::direction(t, p_o));
+                let (u, _) = potential::u_swarm(est, p_o, v_des, &Field::thesis(p.r_man));
+                (potential::density(est, p_o, u, p.dt_s, p.sigma_x, p.sigma_y), Some([est[0], est[1], degree as f64]))
+            }
+        };
+        let goal = match centroid(&self.cell.polygon, &g) {
+            Some(c) => c,
+            // No cell (outside Q behind others) or no mass: head into Q.
+            None => [here[0].clamp(self.arena[0], self.arena[1]), here[1].clamp(self.arena[2], self.arena[3])],
+        };
+        let wheels = drive_to(pose, goal, p.gain, self.drive.max_speed(), self.lookahead, &self.drive);
+        let d = (goal[0] - here[0]).hypot(goal[1] - here[1]);
+        CoverageOutput {
+            wheels,
+            state: if self.cell.polygon.is_empty() { "outside" } else { "covering" },
+            distance: Some(d),
+            beacon,
+        }
+    }
+}
