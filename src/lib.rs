@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod bus;
+pub mod campaign;
 pub mod launcher;
 pub mod plot;
 pub mod recorder;

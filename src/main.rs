@@ -51,6 +51,15 @@ enum Cmd {
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
     },
+    /// Run a campaign: scenarios x seeds, into results.csv, a box plot and a table.
+    Campaign {
+        campaign: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at a time.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+    },
     /// Run the built-in demo scenario.
     Demo {
         #[arg(long)]
@@ -227,6 +236,21 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(e),
         },
+        Cmd::Campaign { campaign, out, jobs } => {
+            let out = out.unwrap_or_else(|| pushswarm::campaign::default_out(&campaign));
+            match runtime().block_on(pushswarm::campaign::run(&campaign, &out, jobs)) {
+                Ok(rows) => {
+                    println!("{}", pushswarm::campaign::table(&rows));
+                    println!("results: {}/results.csv, {}/times.svg", out.display(), out.display());
+                    if rows.iter().all(|r| r.outcome.as_ref().is_ok_and(|o| o.summary.success)) {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => fail(e),
+            }
+        }
         Cmd::BenchCoverage => {
             for n in [8usize, 20, 100, 1000] {
                 println!("coverage step, {n} robots: {:.1} µs", pushswarm::bench::coverage_step_us(n, 400));

@@ -1,0 +1,50 @@
+//! Thesis chapter 4 end to end: eight agents, each doing its own Voronoi coverage of the
+//! coordinator's density, push an octagon too heavy for any one of them to the first
+//! target of Table 4.1; and the same with the swarm mean estimated by consensus.
+
+use pushswarm::{run, RunOptions};
+use std::path::Path;
+
+async fn first_target(mean: &str) -> pushswarm::RunOutcome {
+    let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch4-octagon-8.toml")).unwrap();
+    let src = src
+        .lines()
+        .map(|l| {
+            if l.starts_with("targets =") {
+                "targets = [[2.0, 2.0]]".to_string()
+            } else if l.starts_with("limit_s =") {
+                "limit_s = 300.0".to_string()
+            } else if l.starts_with("mean =") {
+                format!("mean = \"{mean}\"")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let tmp = tempfile::tempdir().unwrap().keep();
+    let p = tmp.join("octagon-first-target.toml");
+    std::fs::write(&p, src).unwrap();
+    run(RunOptions { scenario: p, out: Some(tmp.join("out")), in_process: true, ..Default::default() }).await.unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn eight_robots_push_an_octagon_to_the_first_target() {
+    let o = first_target("coordinator").await;
+    assert!(o.summary.success, "{:?}", o.summary);
+    let t = o.summary.targets[0].reached_at_s.unwrap();
+    // 2.83 m in under 300 s, by robots that cannot move it alone (plant test).
+    assert!(t < 300.0, "{t}");
+    let frames = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/density").unwrap();
+    assert!(frames.len() as u64 >= o.summary.ticks, "a density every tick");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_a_consensus_mean_too() {
+    let o = first_target("consensus").await;
+    assert!(o.summary.success, "{:?}", o.summary);
+    let e = o.summary.metrics["consensus_error_mean_m"].as_f64().unwrap();
+    assert!(e < 0.1, "agents' mean estimates within 10 cm of the true mean on average: {e}");
+    let d = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/density").unwrap();
+    assert!(d.is_empty(), "no coordinator density in consensus mode");
+}
