@@ -60,9 +60,15 @@ pub async fn run(path: &Path, out: &Path, jobs: usize) -> Result<Vec<Row>, Strin
         let multi = c.multi_process;
         handles.push(tokio::spawn(async move {
             let _permit = permits.acquire_owned().await.expect("semaphore");
-            let o = launcher::run(RunOptions { scenario: p, out: Some(dir), seed: Some(seed), in_process: !multi, ..Default::default() })
-                .await
-                .map_err(|e| e.to_string());
+            let o = launcher::run(RunOptions {
+                scenario: p,
+                out: Some(dir),
+                seed: Some(seed),
+                in_process: !multi,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| e.to_string());
             match &o {
                 Ok(o) => eprintln!(
                     "[{}/{total}] {name} seed {seed}: {} in {:.0} s simulated ({:.0} s wall)",
@@ -90,8 +96,10 @@ fn metric(o: &RunOutcome, k: &str) -> Option<f64> {
 }
 
 fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
-    let targets = rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
-    let mut s = String::from("scenario,seed,success,reason,sim_time_s,wall_time_s,total_time_s,delta_s,consensus_error_mean_m");
+    let targets =
+        rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
+    let mut s =
+        String::from("scenario,seed,success,reason,sim_time_s,wall_time_s,total_time_s,delta_s,consensus_error_mean_m");
     for i in 1..=targets {
         s += &format!(",target_{i}_s");
     }
@@ -160,22 +168,42 @@ pub fn box_plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), Box<dyn st
         .x_labels(names.len())
         .x_label_formatter(&|x| {
             let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 { labels.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
         })
         .x_label_style(("sans-serif", 11).into_font().transform(FontTransform::Rotate90))
         .y_desc("time [s]")
         .draw()?;
     for (i, n) in names.iter().enumerate() {
         let x = i as f64;
-        let mut ok: Vec<f64> = rows.iter().filter(|r| &r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).map(time).collect();
-        let failed: Vec<f64> = rows.iter().filter(|r| &r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).filter(|o| !o.summary.success).map(time).collect();
+        let mut ok: Vec<f64> = rows
+            .iter()
+            .filter(|r| &r.scenario == n)
+            .filter_map(|r| r.outcome.as_ref().ok())
+            .filter(|o| o.summary.success)
+            .map(time)
+            .collect();
+        let failed: Vec<f64> = rows
+            .iter()
+            .filter(|r| &r.scenario == n)
+            .filter_map(|r| r.outcome.as_ref().ok())
+            .filter(|o| !o.summary.success)
+            .map(time)
+            .collect();
         if !ok.is_empty() {
             let pts = ok.clone();
             let [lo, q1, med, q3, hi] = quartiles(&mut ok);
             let blue = RGBColor(40, 90, 200);
-            chart.draw_series(std::iter::once(Rectangle::new([(x - 0.3, q1), (x + 0.3, q3)], blue.mix(0.3).filled())))?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(x - 0.3, q1), (x + 0.3, q3)], blue.mix(0.3).filled())))?;
             chart.draw_series(std::iter::once(Rectangle::new([(x - 0.3, q1), (x + 0.3, q3)], blue.stroke_width(1))))?;
-            chart.draw_series(std::iter::once(PathElement::new(vec![(x - 0.3, med), (x + 0.3, med)], blue.stroke_width(3))))?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x - 0.3, med), (x + 0.3, med)],
+                blue.stroke_width(3),
+            )))?;
             chart.draw_series(std::iter::once(PathElement::new(vec![(x, lo), (x, q1)], blue.stroke_width(1))))?;
             chart.draw_series(std::iter::once(PathElement::new(vec![(x, q3), (x, hi)], blue.stroke_width(1))))?;
             chart.draw_series(pts.iter().map(|&y| Circle::new((x, y), 3, BLACK.filled())))?;
@@ -194,10 +222,13 @@ pub fn table(rows: &[Row]) -> String {
             names.push(&r.scenario);
         }
     }
-    let mut t = String::from("| scenario | runs | success | median time to all targets [s] | median δ [s] |\n|---|---|---|---|---|\n");
+    let mut t = String::from(
+        "| scenario | runs | success | median time to all targets [s] | median δ [s] |\n|---|---|---|---|---|\n",
+    );
     for n in names {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.scenario == n).collect();
-        let ok: Vec<&RunOutcome> = mine.iter().filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).collect();
+        let ok: Vec<&RunOutcome> =
+            mine.iter().filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).collect();
         let med = |mut v: Vec<f64>| {
             if v.is_empty() {
                 "–".to_string()

@@ -209,6 +209,12 @@ impl Recorder {
                     }
                 }
             }
+            Kind::Density => {
+                if let Some(d) = self.rejected.decode::<protocol::Density>(key, payload) {
+                    let s = serde_json::to_vec(&scene::density(&d))?;
+                    self.write(self.scene, t, &s)?;
+                }
+            }
             Kind::Status => {
                 if let Some(s) = self.rejected.decode::<AgentStatus>(key, payload) {
                     if let Some(a) = self.arrived.get_mut(s.robot as usize) {

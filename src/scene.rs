@@ -90,15 +90,46 @@ pub fn static_scene(sc: &Scenario) -> Value {
     json!({"deletions": [], "entities": [entity("arena", 0.0, json!({"lines": lines}))]})
 }
 
-/// Goals of the task, as small rings.
+/// Goals of the task, as rings: robot goals (goto), object targets (swarm; the active
+/// one brighter).
 pub fn goals(kind: &TaskKind, t: f64) -> Option<Value> {
-    let TaskKind::Goto { goals, tolerance_m, .. } = kind else { return None };
-    let ring = mechanics::shapes::regular_polygon(16, *tolerance_m);
-    let lines: Vec<Value> = goals
+    let (points, tol, active): (Vec<[f64; 2]>, f64, Option<usize>) = match kind {
+        TaskKind::Goto { goals, tolerance_m, .. } => (goals.iter().map(|g| [g.x, g.y]).collect(), *tolerance_m, None),
+        TaskKind::Swarm { targets, tolerance_m, active, .. } => (targets.clone(), *tolerance_m, Some(*active)),
+        _ => return None,
+    };
+    let ring = mechanics::shapes::regular_polygon(24, tol);
+    let lines: Vec<Value> = points
         .iter()
-        .map(|g| line_loop(&transform(&ring, g.x, g.y, 0.0), 0.001, rgba(0.1, 0.7, 0.2, 1.0), 0.004))
+        .enumerate()
+        .map(|(i, g)| {
+            let a = if active.is_none_or(|k| k == i) { 1.0 } else { 0.35 };
+            line_loop(&transform(&ring, g[0], g[1], 0.0), 0.001, rgba(0.1, 0.7, 0.2, a), 0.006)
+        })
         .collect();
     Some(json!({"deletions": [], "entities": [entity("goals", t, json!({"lines": lines}))]}))
+}
+
+/// The task density as its 1σ and 2σ ellipses and its centre.
+pub fn density(d: &protocol::Density) -> Value {
+    let (s, c) = d.theta.sin_cos();
+    let ellipse = |k: f64| -> Vec<P2> {
+        (0..48)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / 48.0;
+                let (a, b) = (k * d.sigma_x * t.cos(), k * d.sigma_y * t.sin());
+                [d.center[0] + c * a - s * b, d.center[1] + s * a + c * b]
+            })
+            .collect()
+    };
+    let lines = vec![
+        line_loop(&ellipse(1.0), 0.002, rgba(0.6, 0.2, 0.8, 0.9), 0.004),
+        line_loop(&ellipse(2.0), 0.002, rgba(0.6, 0.2, 0.8, 0.4), 0.003),
+    ];
+    let spheres = vec![
+        json!({"pose": pose(d.mean[0], d.mean[1], 0.01, 0.0), "size": {"x": 0.03, "y": 0.03, "z": 0.03}, "color": rgba(0.6, 0.2, 0.8, 1.0)}),
+    ];
+    json!({"deletions": [], "entities": [entity("density", d.time_s, json!({"lines": lines, "spheres": spheres}))]})
 }
 
 /// Robots and objects of one frame.

@@ -5,8 +5,10 @@
 use pushswarm::{run, RunOptions};
 use std::path::Path;
 
-async fn first_target(mean: &str) -> pushswarm::RunOutcome {
-    let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch4-octagon-8.toml")).unwrap();
+async fn first_target(mean: &str) -> (tempfile::TempDir, pushswarm::RunOutcome) {
+    let src =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch4-octagon-8.toml"))
+            .unwrap();
     let src = src
         .lines()
         .map(|l| {
@@ -22,15 +24,18 @@ async fn first_target(mean: &str) -> pushswarm::RunOutcome {
         })
         .collect::<Vec<_>>()
         .join("\n");
-    let tmp = tempfile::tempdir().unwrap().keep();
-    let p = tmp.join("octagon-first-target.toml");
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("octagon-first-target.toml");
     std::fs::write(&p, src).unwrap();
-    run(RunOptions { scenario: p, out: Some(tmp.join("out")), in_process: true, ..Default::default() }).await.unwrap()
+    let o = run(RunOptions { scenario: p, out: Some(tmp.path().join("out")), in_process: true, ..Default::default() })
+        .await
+        .unwrap();
+    (tmp, o)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn eight_robots_push_an_octagon_to_the_first_target() {
-    let o = first_target("coordinator").await;
+    let (_tmp, o) = first_target("coordinator").await;
     assert!(o.summary.success, "{:?}", o.summary);
     let t = o.summary.targets[0].reached_at_s.unwrap();
     // 2.83 m in under 300 s, by robots that cannot move it alone (plant test).
@@ -41,7 +46,7 @@ async fn eight_robots_push_an_octagon_to_the_first_target() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn with_a_consensus_mean_too() {
-    let o = first_target("consensus").await;
+    let (_tmp, o) = first_target("consensus").await;
     assert!(o.summary.success, "{:?}", o.summary);
     let e = o.summary.metrics["consensus_error_mean_m"].as_f64().unwrap();
     assert!(e < 0.1, "agents' mean estimates within 10 cm of the true mean on average: {e}");
