@@ -53,6 +53,22 @@ pub async fn forward_liveliness<T: Send + 'static>(
         .await
 }
 
+/// Calls `f` on the shared state with every sample on `key`, on the receiving thread.
+pub async fn dispatch<T: Send + 'static>(
+    s: &Session,
+    key: String,
+    state: std::sync::Arc<std::sync::Mutex<T>>,
+    f: fn(&mut T, &str, &[u8]),
+) -> Result<zenoh::pubsub::Subscriber<()>, Error> {
+    s.declare_subscriber(key)
+        .callback(move |sample| {
+            if let Ok(mut g) = state.lock() {
+                f(&mut g, sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await
+}
+
 /// Asks the run's coordinator for the scenario, retrying until `patience` runs out.
 pub async fn fetch_scenario(s: &Session, key: &str, patience: Duration) -> Result<protocol::Scenario, Error> {
     let deadline = tokio::time::Instant::now() + patience;

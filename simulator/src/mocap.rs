@@ -47,16 +47,9 @@ impl Mocap {
         f.seq = seq;
         f.time_s = time_s;
         if self.std_m > 0.0 || self.std_rad > 0.0 {
-            for i in 0..f.robots.len() {
+            let poses = f.robots.iter_mut().map(|r| &mut r.pose).chain(f.objects.iter_mut().map(|o| &mut o.pose));
+            for p in poses {
                 let (dx, dy, dt) = (self.gauss() * self.std_m, self.gauss() * self.std_m, self.gauss() * self.std_rad);
-                let p = &mut f.robots[i].pose;
-                p.x += dx;
-                p.y += dy;
-                p.theta = mechanics::kinematics::wrap_angle(p.theta + dt);
-            }
-            for i in 0..f.objects.len() {
-                let (dx, dy, dt) = (self.gauss() * self.std_m, self.gauss() * self.std_m, self.gauss() * self.std_rad);
-                let p = &mut f.objects[i].pose;
                 p.x += dx;
                 p.y += dy;
                 p.theta = mechanics::kinematics::wrap_angle(p.theta + dt);

@@ -126,33 +126,9 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         error: None,
     }));
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel::<()>();
-    let st = state.clone();
-    let _frames = s
-        .declare_subscriber(keys.frame())
-        .callback(move |sample| {
-            if let Ok(mut g) = st.lock() {
-                g.on_frame(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await?;
-    let st = state.clone();
-    let _tasks = s
-        .declare_subscriber(keys.task())
-        .callback(move |sample| {
-            if let Ok(mut g) = st.lock() {
-                g.on_task(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await?;
-    let st = state.clone();
-    let _densities = s
-        .declare_subscriber(keys.density())
-        .callback(move |sample| {
-            if let Ok(mut g) = st.lock() {
-                g.on_density(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await?;
+    let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
+    let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
+    let _densities = bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?;
     let _summary = bus::forward(&s, keys.summary(), done_tx, |_, _| ()).await?;
     let _alive = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
     done_rx.recv().await;

@@ -81,15 +81,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         summary: bus::publisher(&s, keys.summary()).await?,
         done: Some(done_tx),
     }));
-    let st = state.clone();
-    let _frames = s
-        .declare_subscriber(keys.frame())
-        .callback(move |sample| {
-            if let Ok(mut g) = st.lock() {
-                g.on_frame(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await?;
+    let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let (tx, mut alive) = tokio::sync::mpsc::unbounded_channel();
     let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, |k, up| (k, up)).await?;
     let _token = s.liveliness().declare_token(keys.alive("coordinator", "0")).await?;
