@@ -73,3 +73,30 @@ fn an_impossible_goto_fails_at_the_time_limit() {
     assert_eq!(summary["success"], false);
     assert!(summary["reason"].as_str().unwrap().contains("time limit"));
 }
+
+#[test]
+fn a_zenoh_config_file_passes_through() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/goto-1.toml");
+    // A lab-style config: a setting of its own; the launcher's endpoints go on top.
+    let good = write(tmp.path(), "zenoh.json5", "{ transport: { unicast: { max_links: 2 } } }");
+    let o = Command::new(exe())
+        .args(["run", scenario.to_str().unwrap(), "--in-process", "--out"])
+        .arg(tmp.path().join("out"))
+        .arg("--zenoh-config")
+        .arg(&good)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bad = write(tmp.path(), "bad.json5", "{ transport: ");
+    let o = Command::new(exe())
+        .args(["run", scenario.to_str().unwrap(), "--in-process", "--out"])
+        .arg(tmp.path().join("out2"))
+        .arg("--zenoh-config")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("bad.json5"), "{err}");
+}
