@@ -44,10 +44,16 @@ impl Wheel {
         }
         let m = f[0].hypot(f[1]);
         if m > p.max_force {
-            // Sliding: the force sits on the friction circle; freeze the integrator
-            // (anti-windup) so grip returns as soon as the load drops.
+            // Sliding: the force sits on the friction circle. Anti-windup by back-
+            // calculation: the integral is set to what gives exactly that force, so it
+            // never holds more than the grip and a stalled wheel answers a new command at
+            // once.
             let k = p.max_force / m;
-            return [f[0] * k, f[1] * k];
+            let sat = [f[0] * k, f[1] * k];
+            for i in 0..2 {
+                self.integral[i] = -(sat[i] + p.kp * slip[i]) / p.ki;
+            }
+            return sat;
         }
         self.integral = trial;
         f

@@ -165,3 +165,24 @@ fn the_plant_is_deterministic() {
     assert_eq!(moved_a.to_bits(), moved_b.to_bits());
     assert_eq!(ra, rb);
 }
+
+/// A robot that stalls against a wall and is then told to back off does back off: the
+/// tyre model keeps no memory of the stall beyond its grip.
+#[test]
+fn a_stalled_robot_backs_off_the_wall() {
+    let sc = scenario("[[robots]]\npose = [2.9, 0.0, 0.0]\ngoal = [2.0, 0.0]\n");
+    let mut p = Plant::new(&sc);
+    let w = sc.robot_model.max_wheel_rad_s();
+    for _ in 0..60 {
+        p.set_command(0, w, w); // into the wall at x = 3
+        p.step();
+    }
+    let x_stalled = p.frame().robots[0].pose.x;
+    assert!(x_stalled < 3.0 - 0.03, "held by the wall: {x_stalled}");
+    for _ in 0..20 {
+        p.set_command(0, -w, -w);
+        p.step();
+    }
+    let f = p.frame();
+    assert!(f.robots[0].pose.x < x_stalled - 0.1, "backed off only to {} from {x_stalled}", f.robots[0].pose.x);
+}
