@@ -69,7 +69,8 @@ pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
     use agent::coverage::{Coverage, SwarmParams};
     let sc = protocol::scenario::parse("bench", &cluster_scenario(n)).expect("bench scenario");
     let half = sc.arena.x[1];
-    let mut cov = Coverage::new(sc.robot_model.diff_drive(), 0.02, [-half, half, -half, half]);
+    let mut cov =
+        Coverage::new(sc.robot_model.diff_drive(), 0.02, [-half, half, -half, half], sc.robot_model.body_radius);
     let f = {
         let mut p = Plant::new(&sc);
         p.step();

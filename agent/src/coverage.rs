@@ -40,6 +40,8 @@ pub struct Coverage {
     drive: DiffDrive,
     lookahead: f64,
     arena: [f64; 4],
+    /// The arena shrunk by the robot's footprint: where its centre can go.
+    reachable: [f64; 4],
     points: Vec<P2>,
     ws: Workspace,
     cell: Cell,
@@ -47,11 +49,13 @@ pub struct Coverage {
 }
 
 impl Coverage {
-    pub fn new(drive: DiffDrive, lookahead: f64, arena: [f64; 4]) -> Self {
+    pub fn new(drive: DiffDrive, lookahead: f64, arena: [f64; 4], radius: f64) -> Self {
+        let m = radius + 0.005;
         Self {
             drive,
             lookahead,
             arena,
+            reachable: [arena[0] + m, arena[1] - m, arena[2] + m, arena[3] - m],
             points: Vec::new(),
             ws: Workspace::default(),
             cell: Cell::default(),
@@ -94,11 +98,12 @@ impl Coverage {
                 (potential::density(est, p_o, u, p.dt_s, p.sigma_x, p.sigma_y), Some([est[0], est[1], degree as f64]))
             }
         };
-        let goal = match centroid(&self.cell.polygon, &g) {
-            Some(c) => c,
-            // No cell (outside Q behind others) or no mass: head into Q.
-            None => [here[0].clamp(self.arena[0], self.arena[1]), here[1].clamp(self.arena[2], self.arena[3])],
-        };
+        // The centroid of a cell far from a narrow density sits on the cell's boundary
+        // nearest to it, often on the arena's edge, where the robot's centre cannot go:
+        // chasing it there pins the robot to the wall. Aim at the nearest reachable point.
+        let r = &self.reachable;
+        let c = centroid(&self.cell.polygon, &g).unwrap_or(here); // no cell or no mass: stay, inside Q
+        let goal = [c[0].clamp(r[0], r[1]), c[1].clamp(r[2], r[3])];
         let wheels = drive_to(pose, goal, p.gain, self.drive.max_speed(), self.lookahead, &self.drive);
         let d = (goal[0] - here[0]).hypot(goal[1] - here[1]);
         CoverageOutput {

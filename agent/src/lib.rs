@@ -34,7 +34,12 @@ impl Agent {
             drive,
             steps_per_rev: scenario.robot_model.steps_per_rev,
             goto: Goto::new(scenario.controller.goto.clone(), drive),
-            coverage: Coverage::new(drive, scenario.controller.goto.lookahead_m, [a.x[0], a.x[1], a.y[0], a.y[1]]),
+            coverage: Coverage::new(
+                drive,
+                scenario.controller.goto.lookahead_m,
+                [a.x[0], a.x[1], a.y[0], a.y[1]],
+                scenario.robot_model.footprint_radius(),
+            ),
         }
     }
 
