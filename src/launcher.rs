@@ -80,6 +80,11 @@ fn unix_ms() -> u128 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis())
 }
 
+/// The default output folder of a run: `runs/<scenario>-<unix ms>/`.
+pub fn default_out(scenario: &str) -> PathBuf {
+    PathBuf::from("runs").join(format!("{scenario}-{}", unix_ms()))
+}
+
 fn run_name(name: &str) -> String {
     let clean: String =
         name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
@@ -106,7 +111,7 @@ fn role_args(keys_run: &str, endpoint: &str, zcfg: &Option<PathBuf>, realtime: b
 /// Runs a scenario to its end.
 pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     let sc = scenario::load_with_seed(&opts.scenario, opts.seed).map_err(LaunchError::Scenario)?;
-    let out = opts.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.name, unix_ms())));
+    let out = opts.out.clone().unwrap_or_else(|| default_out(&sc.name));
     std::fs::create_dir_all(&out).map_err(other(&format!("cannot create {}", out.display())))?;
     let scenario_copy = out.join("scenario.toml");
     if opts.scenario.canonicalize().ok() != scenario_copy.canonicalize().ok() {

@@ -189,7 +189,7 @@ fn main() -> ExitCode {
             exe: None,
         }),
         Cmd::Demo { out, in_process } => {
-            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("demo-{}", std::process::id())));
+            let out = out.unwrap_or_else(|| launcher::default_out("demo"));
             match launcher::write_demo(&out) {
                 Ok(path) => run_scenario(RunOptions {
                     scenario: path,
