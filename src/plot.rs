@@ -8,6 +8,21 @@ use std::path::Path;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
+/// At most this many points per path: a 30 000-tick run would otherwise make a
+/// multi-megabyte SVG of sub-pixel segments.
+const MAX_POINTS: usize = 1500;
+
+fn thin<T: Copy>(path: &[T]) -> Vec<T> {
+    let step = path.len().div_ceil(MAX_POINTS).max(1);
+    let mut v: Vec<T> = path.iter().step_by(step).copied().collect();
+    if let Some(last) = path.last() {
+        if !(path.len() - 1).is_multiple_of(step) {
+            v.push(*last);
+        }
+    }
+    v
+}
+
 /// Trajectory plot (thesis Fig. 4.10 style): arena, obstacles, objects at start (light)
 /// and end (dark) with their centre paths, robot paths from start (circle) to end
 /// (filled), goals (crosses).
@@ -32,7 +47,7 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
     }
     for (i, o) in sc.objects.iter().enumerate() {
         let out = o.shape.outline();
-        let path = tr.objects.get(i).cloned().unwrap_or_default();
+        let path = thin(tr.objects.get(i).map_or(&[][..], |p| &p[..]));
         let draw = |pose: [f64; 3], alpha: f64, chart: &mut ChartContext<_, _>| -> Result<(), Error> {
             let mut pts: Vec<(f64, f64)> =
                 transform(&out, pose[0], pose[1], pose[2]).iter().map(|p| (p[0], p[1])).collect();
@@ -51,7 +66,7 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
     }
     for (i, r) in sc.robots.iter().enumerate() {
         let c = Palette99::pick(i).to_rgba();
-        let path = tr.robots.get(i).cloned().unwrap_or_default();
+        let path = thin(tr.robots.get(i).map_or(&[][..], |p| &p[..]));
         chart.draw_series(std::iter::once(PathElement::new(
             path.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(),
             c.stroke_width(2),
