@@ -186,3 +186,26 @@ fn a_stalled_robot_backs_off_the_wall() {
     let f = p.frame();
     assert!(f.robots[0].pose.x < x_stalled - 0.1, "backed off only to {} from {x_stalled}", f.robots[0].pose.x);
 }
+
+/// A flat front bumper is where the robot touches: driving into a fixed box, the robot
+/// stops with its bumper face, not its round body, on the box.
+#[test]
+fn the_flat_bumper_makes_the_contact() {
+    let body = |bumper: &str| {
+        format!(
+            "[robot_model]\nbumper = {bumper}\n[[robots]]\npose = [0.0, 0.0, 0.0]\ngoal = [0.5, 0.0]\n[[obstacles]]\nkind = \"box\"\ncenter = [0.25, 0.0]\nsize = [0.1, 0.3]\n"
+        )
+    };
+    for (bumper, reach) in [("{ kind = \"flat\", width = 0.06, offset = 0.06 }", 0.06), ("{ kind = \"round\" }", 0.037)]
+    {
+        let sc = scenario(&body(bumper));
+        let mut p = Plant::new(&sc);
+        let w = sc.robot_model.max_wheel_rad_s();
+        for _ in 0..60 {
+            p.set_command(0, w, w);
+            p.step();
+        }
+        let x = p.frame().robots[0].pose.x;
+        assert!((x - (0.2 - reach)).abs() < 0.003, "{bumper}: stopped at {x}, expected {}", 0.2 - reach);
+    }
+}
