@@ -29,8 +29,7 @@ pub fn grid_scenario(n: usize) -> String {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    crate::roles::simulator_node::median_p99(&mut v).0
 }
 
 /// Median wall time of one plant tick (all substeps) with `n` robots driving in circles.
@@ -85,16 +84,8 @@ pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
         theta: 0.4,
         mean: [0.0, 0.0],
     };
-    let params = SwarmParams {
-        object: 0,
-        target: None,
-        r_man: 0.25,
-        sigma_x: 0.1,
-        sigma_y: 0.075,
-        dt_s: 0.1,
-        gain: 1.0,
-        targets: &[],
-    };
+    let params =
+        SwarmParams { object: 0, target: None, r_man: 0.25, sigma_x: 0.1, sigma_y: 0.075, dt_s: 0.1, gain: 1.0 };
     let mut t = Vec::with_capacity(repeats);
     for k in 0..repeats {
         let me = (k * 7919) % n;

@@ -135,7 +135,6 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
 
     let n = sc.robots.len();
-    let mut children = Vec::new();
     let processes;
     if opts.in_process {
         processes = 1;
@@ -177,8 +176,6 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
                 .spawn()
                 .map_err(other(&format!("cannot start {name}")))?;
             let tx = tx.clone();
-            let pid = child.id();
-            children.push(pid);
             tokio::spawn(async move {
                 let r = match child.wait().await {
                     Ok(s) if s.success() => Ok(()),
@@ -206,7 +203,8 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     let mut summary_at: Option<Instant> = None;
     let mut failure: Option<String> = None;
     let mut ended = 0usize;
-    let roles = if opts.in_process { 2 + n } else { children.len() };
+    // Coordinator, simulator and one agent per robot, in any layout.
+    let roles = 2 + n;
     loop {
         let wait = match summary_at {
             // After the summary, give the simulator a moment for its timing report.

@@ -32,6 +32,15 @@ struct Bus {
     realtime: bool,
 }
 
+/// The scenario a simulator or coordinator runs.
+#[derive(Args, Clone)]
+struct ScenarioArgs {
+    #[arg(long)]
+    scenario: PathBuf,
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario: a router plus one OS process per robot (or all in one with --in-process).
@@ -76,19 +85,15 @@ enum Cmd {
     },
     /// The physics plant.
     Simulator {
-        #[arg(long)]
-        scenario: PathBuf,
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         #[command(flatten)]
         bus: Bus,
     },
     /// The task layer.
     Coordinator {
-        #[arg(long)]
-        scenario: PathBuf,
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         #[command(flatten)]
         bus: Bus,
     },
@@ -206,7 +211,7 @@ fn main() -> ExitCode {
             let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
             agent_node::run(s, keys, id, clock(&bus)).await
         }),
-        Cmd::Simulator { scenario, seed, bus } => match load(&scenario, seed) {
+        Cmd::Simulator { scenario, bus } => match load(&scenario.scenario, scenario.seed) {
             Ok(sc) => role(async {
                 let keys = Keys::new(&bus.run)?;
                 let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
@@ -214,7 +219,7 @@ fn main() -> ExitCode {
             }),
             Err(c) => c,
         },
-        Cmd::Coordinator { scenario, seed, bus } => match load(&scenario, seed) {
+        Cmd::Coordinator { scenario, bus } => match load(&scenario.scenario, scenario.seed) {
             Ok(sc) => role(async {
                 let keys = Keys::new(&bus.run)?;
                 let s = pushswarm::bus::client(&bus_opts(&bus)).await?;

@@ -16,7 +16,7 @@ use swarm::voronoi::{cell_into, Cell, Workspace};
 
 /// The swarm task's parameters an agent needs.
 #[derive(Debug, Clone, Copy)]
-pub struct SwarmParams<'a> {
+pub struct SwarmParams {
     pub object: u32,
     pub target: Option<[f64; 2]>,
     pub r_man: f64,
@@ -24,7 +24,6 @@ pub struct SwarmParams<'a> {
     pub sigma_y: f64,
     pub dt_s: f64,
     pub gain: f64,
-    pub targets: &'a [[f64; 2]],
 }
 
 pub struct CoverageOutput {

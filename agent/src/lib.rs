@@ -43,10 +43,6 @@ impl Agent {
         }
     }
 
-    pub fn id(&self) -> u32 {
-        self.id
-    }
-
     /// Whether this task needs the coordinator's density for a frame.
     pub fn needs_density(task: &Task) -> bool {
         matches!(task.kind, TaskKind::Swarm { consensus: false, .. })
@@ -74,7 +70,6 @@ impl Agent {
                     sigma_y: *sigma_y,
                     dt_s: *dt_s,
                     gain: *gain,
-                    targets,
                 };
                 let out = self.coverage.step(idx, frame, &p, density);
                 beacon = out.beacon;

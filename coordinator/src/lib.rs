@@ -53,10 +53,6 @@ impl Coordinator {
         c
     }
 
-    pub fn scenario(&self) -> &Scenario {
-        &self.sc
-    }
-
     /// The task in force, stamped for tick `seq` (heartbeats, late joiners).
     pub fn task(&self, seq: u64) -> Task {
         Task { seq, time_s: seq as f64 * self.sc.time.tick_s, version: self.version, kind: self.current.clone() }

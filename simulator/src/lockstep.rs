@@ -51,10 +51,6 @@ impl Lockstep {
         }
     }
 
-    pub fn live(&self) -> usize {
-        self.live.len()
-    }
-
     /// Frame `tick` was published at `now`.
     pub fn begin(&mut self, tick: u64, now: f64) {
         self.tick = tick;

@@ -78,10 +78,6 @@ impl Plant {
         self.tick as f64 * self.tick_s
     }
 
-    pub fn robot_count(&self) -> usize {
-        self.robots.len()
-    }
-
     /// Sets a robot's wheel speeds (rad/s), clamped to the motors' limit. Unknown robots
     /// and non-finite speeds are ignored (the codec has already rejected them).
     pub fn set_command(&mut self, robot: u32, left: f64, right: f64) {

@@ -58,10 +58,6 @@ impl Wheel {
         self.integral = trial;
         f
     }
-
-    pub fn reset(&mut self) {
-        self.integral = [0.0; 2];
-    }
 }
 
 #[cfg(test)]
