@@ -176,13 +176,20 @@ impl Recorder {
     /// Records one message; decodes the ones the scene, plots and progress need.
     pub fn record(&mut self, key: &str, payload: &[u8]) -> Result<(), Error> {
         let kind = kind_of(&self.root, key);
-        let t =
-            serde_json::from_slice::<Stamp>(payload).ok().and_then(|s| s.time_s).map_or(ns(self.last_frame_time_s), ns);
+        // Frames are decoded once, for their time and the scene; the rest only for their stamp.
+        let frame = if kind == Kind::Frame { self.rejected.decode::<WorldFrame>(key, payload) } else { None };
+        let t = match &frame {
+            Some(f) => ns(f.time_s),
+            None => serde_json::from_slice::<Stamp>(payload)
+                .ok()
+                .and_then(|s| s.time_s)
+                .map_or(ns(self.last_frame_time_s), ns),
+        };
         let ch = self.channel(key, kind)?;
         self.write(ch, t, payload)?;
         match kind {
             Kind::Frame => {
-                if let Some(f) = self.rejected.decode::<WorldFrame>(key, payload) {
+                if let Some(f) = frame {
                     self.frames += 1;
                     self.last_frame_time_s = f.time_s;
                     for r in &f.robots {
