@@ -6,6 +6,7 @@ pub mod friction;
 pub mod geometry;
 pub mod kinematics;
 pub mod shapes;
+pub mod stable_push;
 
 /// A point or vector in the plane.
 pub type P2 = [f64; 2];

@@ -139,8 +139,11 @@ pub fn robot(world: &mut PhysicsWorld, m: &RobotModel, pose: [f64; 3]) -> RigidB
             .mass(bumper_mass);
         world.colliders.insert_with_parent(contact(c), h, &mut world.bodies);
     }
-    let body = ColliderBuilder::cylinder(body_h / 2.0, m.body_radius)
-        .position(Pose::from_parts(Vector::new(0.0, 0.0, lift + body_h / 2.0), Rotation::from_rotation_x(FRAC_PI_2)))
+    // A ball, not a cylinder: every body sits at the same height and is tilt-locked, so
+    // the ball's horizontal section is the robot's disc, and ball contacts are analytic
+    // (cylinder contacts go through GJK/EPA, which let robots sink into wall corners).
+    let body = ColliderBuilder::ball(m.body_radius)
+        .translation(Vector::new(0.0, 0.0, lift + body_h / 2.0))
         .mass(m.mass - bumper_mass);
     world.colliders.insert_with_parent(contact(body), h, &mut world.bodies);
     h
