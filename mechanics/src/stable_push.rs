@@ -126,8 +126,7 @@ impl CurvatureLimits {
 /// F = y_m + R and K = c² + a (a + d) this is F ≥ (a + d)/μ and F ≥ K / (h − y_m);
 /// clockwise turns mirror it with h + y_m.
 pub fn curvature_limits(contact: &LineContact, ls: &LimitSurface) -> Option<CurvatureLimits> {
-    let LineContact { side_distance: a, lateral_offset: ym, half_width: h, axle_to_bumper: d, friction: mu } =
-        *contact;
+    let LineContact { side_distance: a, lateral_offset: ym, half_width: h, axle_to_bumper: d, friction: mu } = *contact;
     if ym.abs() >= h || mu <= 0.0 {
         return None; // the push line misses the contact: no stable push at all
     }
@@ -142,8 +141,7 @@ pub fn curvature_limits(contact: &LineContact, ls: &LimitSurface) -> Option<Curv
 /// The wrench a rotation about ICR needs, and whether the contact can supply it: the
 /// direct test behind [`curvature_limits`], kept for checking it.
 pub fn sticks(contact: &LineContact, ls: &LimitSurface, radius: f64) -> bool {
-    let LineContact { side_distance: a, lateral_offset: ym, half_width: h, axle_to_bumper: d, friction: mu } =
-        *contact;
+    let LineContact { side_distance: a, lateral_offset: ym, half_width: h, axle_to_bumper: d, friction: mu } = *contact;
     let omega = radius.signum();
     // Object twist for a rotation ω about the ICR (−a − d, y_m + R).
     let icr = [-a - d, ym + radius];

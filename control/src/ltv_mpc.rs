@@ -1,0 +1,488 @@
+//! The LTV MPC of thesis §2.4.5 with the linear constraints of §2.4.7, solved by clarabel:
+//! cost (2.52), input and rate bounds (2.50c–e), the pushing constraint (2.57) and the
+//! convex obstacle constraint (2.59)–(2.61), run as the feedback loop of Algorithm 3.
+//!
+//! The QP is built once (sparse, states kept as variables with the discrete dynamics as
+//! equality rows) and only its values change from step to step, written in place into
+//! the solver (clarabel's data updating), so a step allocates nothing on our side.
+//!
+//! Variables z = [u_0 … u_{p−1}, e_1 … e_p, s_push, s_obs]. The two slacks soften the
+//! pushing and obstacle rows with an exact (linear) penalty: when the hard problem is
+//! feasible its solution is returned; when noise makes it infeasible the controller
+//! still acts, violating the constraints as little as it can.
+
+use crate::discretize::{discretize, Step};
+use crate::error_model::{error, integrate, Error, Input, RefPoint, State};
+use crate::qp_pattern::{Compiled, Pattern};
+use crate::reference::Trajectory;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+};
+
+/// Parameters of the controller. Defaults: the thesis's weights (§2.4.5: Q = diag(15, 20,
+/// 5, 1, 1), P = 50 Q, R_u = diag(0.1, 0.1), R_Δu = diag(0.1, 0.1)), T_s = 0.1 s, with
+/// the position weights of Q taken per dm² (×100 per m²): with them per m², an e-puck at
+/// 5 cm/s corrects a lateral offset with a time constant of about √(5/20)/0.05 = 10 s
+/// (measured: 5 cm → 1.3 cm over a 1 m line), too slow for a 1.5 m arena.
+#[derive(Clone, Debug)]
+pub struct MpcParams {
+    pub horizon: usize,
+    pub ts: f64,
+    pub q: [f64; 5],
+    /// P = terminal_scale · Q.
+    pub terminal_scale: f64,
+    pub r_u: [f64; 2],
+    pub r_du: [f64; 2],
+    /// Bounds on u = [a, ε] (2.50c), m/s², rad/s².
+    pub u_max: [f64; 2],
+    /// Bounds on Δu per step (2.50d–e).
+    pub du_max: [f64; 2],
+    /// Largest wheel rim speed, m/s: |v| + |ω| L/2 ≤ this at every predicted step.
+    pub wheel_speed_max: f64,
+    pub axle_length: f64,
+    /// Obstacle rows per step (the nearest obstacles are used).
+    pub max_obstacles: usize,
+    /// Linear penalty of the slacks.
+    pub slack_weight: f64,
+}
+
+impl Default for MpcParams {
+    fn default() -> Self {
+        MpcParams {
+            horizon: 30,
+            ts: 0.1,
+            q: [1500.0, 2000.0, 5.0, 1.0, 1.0],
+            terminal_scale: 50.0,
+            r_u: [0.1, 0.1],
+            r_du: [0.1, 0.1],
+            u_max: [0.5, 8.0],
+            du_max: [0.5, 8.0],
+            wheel_speed_max: 0.12,
+            axle_length: 0.053,
+            max_obstacles: 6,
+            slack_weight: 1e6,
+        }
+    }
+}
+
+/// The pushing constraint (2.57): r_lim± of the contact and the object's lateral
+/// position y_or in the robot's frame, held constant over the horizon as in the thesis.
+#[derive(Clone, Copy, Debug)]
+pub struct PushConstraint {
+    pub r_plus: f64,
+    pub r_minus: f64,
+    pub y_or: f64,
+}
+
+/// An obstacle as a disc the robot's centre must stay out of: centre o and radius δ
+/// (obstacle size plus the robot's radius plus a margin), (2.58).
+#[derive(Clone, Copy, Debug)]
+pub struct DiscObstacle {
+    pub center: [f64; 2],
+    pub radius: f64,
+}
+
+/// What one step produced.
+#[derive(Clone, Copy, Debug)]
+pub struct MpcOutput {
+    /// The velocities to command now: (v, ω) + T_s u[0] (Algorithm 3, line 6).
+    pub v: f64,
+    pub omega: f64,
+    pub status: SolverStatus,
+    /// Whether the QP was solved (otherwise the robot brakes).
+    pub solved: bool,
+    pub iterations: u32,
+    /// clarabel's own solve time, s.
+    pub solve_time_s: f64,
+    /// Largest slack used (0 when every constraint held).
+    pub slack: f64,
+}
+
+/// Where the variable-dependent values of A live.
+struct Slots {
+    /// −A_i for i = 1..p (row block i, columns of e_i), 25 each.
+    a: Vec<[usize; 25]>,
+    /// −B_i, 10 each.
+    b: Vec<[usize; 10]>,
+    /// (2.57) rows: coefficients of e_v and e_ω in the two rows of each step.
+    push: Vec<[usize; 4]>,
+    /// Obstacle rows: coefficients of e_x, e_y per step and obstacle.
+    obs: Vec<[usize; 2]>,
+}
+
+/// Row offsets of the constraint blocks.
+struct Rows {
+    dynamics: usize,
+    input: usize,
+    rate: usize,
+    wheel: usize,
+    push: usize,
+    obs: usize,
+    slack: usize,
+    total: usize,
+}
+
+pub struct LtvMpc {
+    p: MpcParams,
+    solver: DefaultSolver<f64>,
+    a: Compiled,
+    slots: Slots,
+    rows: Rows,
+    b: Vec<f64>,
+    q: Vec<f64>,
+    /// Previous solution's inputs (for the prediction and Δu).
+    u_plan: Vec<Input>,
+    u_prev: Input,
+    e_pred: Vec<Error>,
+    refs: Vec<RefPoint>,
+    steps: Vec<Step>,
+    /// Obstacle scratch: (distance, index) to pick the nearest ones.
+    nearest: Vec<(f64, usize)>,
+}
+
+/// Variable indices.
+fn u_col(i: usize, k: usize) -> usize {
+    2 * i + k
+}
+fn e_col(p: usize, j: usize, k: usize) -> usize {
+    2 * p + 5 * (j - 1) + k // j = 1..=p
+}
+
+impl LtvMpc {
+    pub fn new(p: MpcParams) -> Self {
+        assert!(p.horizon >= 2 && p.ts > 0.0);
+        let h = p.horizon;
+        let n = 7 * h + 2;
+        let (s_push, s_obs) = (7 * h, 7 * h + 1);
+        let m_obs = p.max_obstacles;
+        let mut r = Rows { dynamics: 0, input: 5 * h, rate: 0, wheel: 0, push: 0, obs: 0, slack: 0, total: 0 };
+        r.rate = r.input + 4 * h;
+        r.wheel = r.rate + 4 * h;
+        r.push = r.wheel + 4 * h;
+        r.obs = r.push + 2 * h;
+        r.slack = r.obs + m_obs * h;
+        r.total = r.slack + 2;
+
+        // Constraint matrix pattern.
+        let mut pat = Pattern::new(r.total, n);
+        let mut fixed: Vec<(usize, f64)> = Vec::new();
+        let mut slots = Slots { a: Vec::new(), b: Vec::new(), push: Vec::new(), obs: Vec::new() };
+        for i in 0..h {
+            let row = r.dynamics + 5 * i;
+            for k in 0..5 {
+                fixed.push((pat.add(row + k, e_col(h, i + 1, k)), 1.0));
+            }
+            if i > 0 {
+                slots.a.push(std::array::from_fn(|q| pat.add(row + q / 5, e_col(h, i, q % 5))));
+            }
+            slots.b.push(std::array::from_fn(|q| pat.add(row + q / 2, u_col(i, q % 2))));
+        }
+        for i in 0..h {
+            for k in 0..2 {
+                fixed.push((pat.add(r.input + 4 * i + 2 * k, u_col(i, k)), 1.0));
+                fixed.push((pat.add(r.input + 4 * i + 2 * k + 1, u_col(i, k)), -1.0));
+                let (up, down) = (r.rate + 4 * i + 2 * k, r.rate + 4 * i + 2 * k + 1);
+                fixed.push((pat.add(up, u_col(i, k)), 1.0));
+                fixed.push((pat.add(down, u_col(i, k)), -1.0));
+                if i > 0 {
+                    fixed.push((pat.add(up, u_col(i - 1, k)), -1.0));
+                    fixed.push((pat.add(down, u_col(i - 1, k)), 1.0));
+                }
+            }
+        }
+        let half = p.axle_length / 2.0;
+        for j in 1..=h {
+            for (q, (sv, sw)) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)].into_iter().enumerate() {
+                let row = r.wheel + 4 * (j - 1) + q;
+                fixed.push((pat.add(row, e_col(h, j, 3)), sv));
+                fixed.push((pat.add(row, e_col(h, j, 4)), sw * half));
+            }
+            let row = r.push + 2 * (j - 1);
+            slots.push.push([
+                pat.add(row, e_col(h, j, 3)),
+                pat.add(row, e_col(h, j, 4)),
+                pat.add(row + 1, e_col(h, j, 3)),
+                pat.add(row + 1, e_col(h, j, 4)),
+            ]);
+            fixed.push((pat.add(row, s_push), -1.0));
+            fixed.push((pat.add(row + 1, s_push), -1.0));
+            for m in 0..m_obs {
+                let row = r.obs + m_obs * (j - 1) + m;
+                slots.obs.push([pat.add(row, e_col(h, j, 0)), pat.add(row, e_col(h, j, 1))]);
+                fixed.push((pat.add(row, s_obs), -1.0));
+            }
+        }
+        fixed.push((pat.add(r.slack, s_push), -1.0));
+        fixed.push((pat.add(r.slack + 1, s_obs), -1.0));
+        let mut a = pat.compile();
+        for (slot, v) in fixed {
+            a.set(slot, v);
+        }
+
+        // Cost (2.52), upper triangle of the Hessian of ½ zᵀ P z.
+        let mut ppat = Pattern::new(n, n);
+        let mut pvals = Vec::new();
+        for i in 0..h {
+            for k in 0..2 {
+                let rate_terms = if i + 1 < h { 2.0 } else { 1.0 };
+                pvals.push((ppat.add(u_col(i, k), u_col(i, k)), 2.0 * (p.r_u[k] + rate_terms * p.r_du[k])));
+                if i + 1 < h {
+                    pvals.push((ppat.add(u_col(i, k), u_col(i + 1, k)), -2.0 * p.r_du[k]));
+                }
+            }
+        }
+        for j in 1..=h {
+            let w = if j == h { p.terminal_scale } else { 1.0 };
+            for k in 0..5 {
+                pvals.push((ppat.add(e_col(h, j, k), e_col(h, j, k)), 2.0 * w * p.q[k]));
+            }
+        }
+        pvals.push((ppat.add(s_push, s_push), 1e-6));
+        pvals.push((ppat.add(s_obs, s_obs), 1e-6));
+        let mut pm = ppat.compile();
+        for (slot, v) in pvals {
+            pm.set(slot, v);
+        }
+
+        let mut q = vec![0.0; n];
+        q[s_push] = p.slack_weight;
+        q[s_obs] = p.slack_weight;
+        let b = vec![0.0; r.total];
+        let cones = [ZeroConeT(5 * h), NonnegativeConeT(r.total - 5 * h)];
+        let solver = DefaultSolver::new(&pm.matrix, &q, &a.matrix, &b, &cones, settings())
+            .expect("the MPC's QP is well formed by construction");
+        LtvMpc {
+            u_plan: vec![[0.0; 2]; h],
+            u_prev: [0.0; 2],
+            e_pred: vec![[0.0; 5]; h + 1],
+            refs: vec![RefPoint::default(); h + 1],
+            steps: vec![Step::default(); h],
+            nearest: Vec::with_capacity(64),
+            p,
+            solver,
+            a,
+            slots,
+            rows: r,
+            b,
+            q,
+        }
+    }
+
+    pub fn params(&self) -> &MpcParams {
+        &self.p
+    }
+
+    /// Forget the previous plan (a new trajectory, or the robot was stopped).
+    pub fn reset(&mut self) {
+        self.u_plan.iter_mut().for_each(|u| *u = [0.0; 2]);
+        self.u_prev = [0.0; 2];
+    }
+
+    /// One step of Algorithm 3. `state` holds the measured pose and the velocities
+    /// commanded at the previous step; `t` is the time along `traj`.
+    pub fn step(
+        &mut self,
+        state: &State,
+        traj: &Trajectory,
+        t: f64,
+        push: Option<PushConstraint>,
+        obstacles: &[DiscObstacle],
+    ) -> MpcOutput {
+        let h = self.p.horizon;
+        let ts = self.p.ts;
+        for i in 0..=h {
+            self.refs[i] = traj.at(t + i as f64 * ts);
+        }
+        // Prediction ẽ (line 3): the previous plan shifted by one step.
+        self.u_plan.rotate_left(1);
+        self.u_plan[h - 1] = self.u_plan[h - 2];
+        self.e_pred[0] = error(state, &self.refs[0]);
+        for i in 0..h {
+            self.e_pred[i + 1] = integrate(&self.e_pred[i], &self.u_plan[i], &self.refs[i], ts);
+        }
+        // Linearise and discretise (line 4).
+        for i in 0..h {
+            self.steps[i] = discretize(&self.e_pred[i], &self.u_plan[i], &self.refs[i], ts);
+        }
+        self.fill(push, obstacles, state);
+        // QP (line 5).
+        let ok = self.solver.update_A(&self.a.matrix.nzval).is_ok()
+            && self.solver.update_b(&self.b).is_ok()
+            && self.solver.update_q(&self.q).is_ok();
+        assert!(ok, "clarabel refused a data update: presolve must be off");
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        let u0 = if solved {
+            for i in 0..h {
+                self.u_plan[i] = [sol.x[u_col(i, 0)], sol.x[u_col(i, 1)]];
+            }
+            self.u_plan[0]
+        } else {
+            // Brake within the bounds and forget the plan.
+            self.u_plan.iter_mut().for_each(|u| *u = [0.0; 2]);
+            [
+                (-state[3] / ts).clamp(-self.p.u_max[0], self.p.u_max[0]),
+                (-state[4] / ts).clamp(-self.p.u_max[1], self.p.u_max[1]),
+            ]
+        };
+        self.u_prev = u0;
+        let slack = if solved { sol.x[7 * h].max(sol.x[7 * h + 1]).max(0.0) } else { 0.0 };
+        MpcOutput {
+            v: state[3] + ts * u0[0],
+            omega: state[4] + ts * u0[1],
+            status: sol.status,
+            solved,
+            iterations: sol.iterations,
+            solve_time_s: sol.solve_time,
+            slack,
+        }
+    }
+
+    /// The predicted errors of the last step (ẽ, before the QP).
+    pub fn predicted(&self) -> &[Error] {
+        &self.e_pred
+    }
+
+    /// Write this step's values into A, b and q.
+    fn fill(&mut self, push: Option<PushConstraint>, obstacles: &[DiscObstacle], state: &State) {
+        let h = self.p.horizon;
+        let r = &self.rows;
+        // Dynamics: e_{i+1} − A_i e_i − B_i u_i = c_i (+ A_0 e_0 for i = 0).
+        for i in 0..h {
+            let s = &self.steps[i];
+            let row = r.dynamics + 5 * i;
+            for k in 0..5 {
+                let mut rhs = s.c[k];
+                if i == 0 {
+                    rhs += (0..5).map(|j| s.a[k][j] * self.e_pred[0][j]).sum::<f64>();
+                }
+                self.b[row + k] = rhs;
+            }
+            if i > 0 {
+                for (q, &slot) in self.slots.a[i - 1].iter().enumerate() {
+                    self.a.set(slot, -s.a[q / 5][q % 5]);
+                }
+            }
+            for (q, &slot) in self.slots.b[i].iter().enumerate() {
+                self.a.set(slot, -s.b[q / 2][q % 2]);
+            }
+        }
+        // Input and rate bounds (2.50c–e).
+        for i in 0..h {
+            for k in 0..2 {
+                self.b[r.input + 4 * i + 2 * k] = self.p.u_max[k];
+                self.b[r.input + 4 * i + 2 * k + 1] = self.p.u_max[k];
+                let prev = if i == 0 { self.u_prev[k] } else { 0.0 };
+                self.b[r.rate + 4 * i + 2 * k] = self.p.du_max[k] + prev;
+                self.b[r.rate + 4 * i + 2 * k + 1] = self.p.du_max[k] - prev;
+            }
+        }
+        let half = self.p.axle_length / 2.0;
+        for j in 1..=h {
+            let rf = &self.refs[j];
+            for (q, (sv, sw)) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)].into_iter().enumerate() {
+                self.b[r.wheel + 4 * (j - 1) + q] = self.p.wheel_speed_max - sv * rf.v - sw * half * rf.omega;
+            }
+            // (2.57): −k+ e_v + e_ω ≤ k+ v_d − ω_d and k− e_v − e_ω ≤ −k− v_d + ω_d.
+            let row = r.push + 2 * (j - 1);
+            let sl = self.slots.push[j - 1];
+            match push {
+                Some(pc) => {
+                    let kp = 1.0 / (pc.r_plus + pc.y_or);
+                    let km = 1.0 / (pc.r_minus + pc.y_or);
+                    self.a.set(sl[0], -kp);
+                    self.a.set(sl[1], 1.0);
+                    self.a.set(sl[2], km);
+                    self.a.set(sl[3], -1.0);
+                    self.b[row] = kp * rf.v - rf.omega;
+                    self.b[row + 1] = -km * rf.v + rf.omega;
+                }
+                None => {
+                    sl.iter().for_each(|&s| self.a.set(s, 0.0));
+                    self.b[row] = 1.0;
+                    self.b[row + 1] = 1.0;
+                }
+            }
+        }
+        // Obstacles (2.59)–(2.61): the nearest M discs, each a half-plane through the
+        // point q_i of its circle closest to the robot, normal q_i − p_0.
+        let p0 = [state[0], state[1]];
+        self.nearest.clear();
+        for (k, o) in obstacles.iter().enumerate() {
+            let d = (p0[0] - o.center[0]).hypot(p0[1] - o.center[1]) - o.radius;
+            self.nearest.push((d, k));
+        }
+        let m_obs = self.p.max_obstacles;
+        let take = self.nearest.len().min(m_obs);
+        if take > 0 && self.nearest.len() > m_obs {
+            self.nearest.select_nth_unstable_by(take - 1, |a, b| a.0.total_cmp(&b.0));
+        }
+        for m in 0..m_obs {
+            let half_plane = (m < take).then(|| {
+                let o = obstacles[self.nearest[m].1];
+                let (dx, dy) = (p0[0] - o.center[0], p0[1] - o.center[1]);
+                let d = dx.hypot(dy).max(1e-9);
+                let qi = [o.center[0] + o.radius * dx / d, o.center[1] + o.radius * dy / d];
+                // (2.60)'s normal q_i − p_0, taken as a unit vector from the centre: the
+                // same half-plane while the robot is outside, but it does not vanish
+                // (and let the robot in) when the robot reaches the circle.
+                let n = [-dx / d, -dy / d];
+                (n, n[0] * qi[0] + n[1] * qi[1])
+            });
+            for j in 1..=h {
+                let row = r.obs + m_obs * (j - 1) + m;
+                let sl = self.slots.obs[m_obs * (j - 1) + m];
+                match half_plane {
+                    // n·(p_d + R(θ_d) e_xy) ≤ n·q  (2.61)
+                    Some((n, bc)) => {
+                        let rf = &self.refs[j];
+                        let (s, c) = rf.theta.sin_cos();
+                        self.a.set(sl[0], n[0] * c + n[1] * s);
+                        self.a.set(sl[1], -n[0] * s + n[1] * c);
+                        self.b[row] = bc - n[0] * rf.x - n[1] * rf.y;
+                    }
+                    None => {
+                        self.a.set(sl[0], 0.0);
+                        self.a.set(sl[1], 0.0);
+                        self.b[row] = 1.0;
+                    }
+                }
+            }
+        }
+        // Δu of the first step is measured from the previous input.
+        for k in 0..2 {
+            self.q[u_col(0, k)] = -2.0 * self.p.r_du[k] * self.u_prev[k];
+        }
+    }
+}
+
+fn settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(60)
+        .build()
+        .expect("valid clarabel settings")
+}
+
+impl LtvMpc {
+    /// The QP's constraint matrix (for inspection).
+    pub fn constraint_matrix(&self) -> &CscMatrix<f64> {
+        &self.a.matrix
+    }
+
+    /// The last solution's planned errors e_1 … e_p (in the QP's linear model).
+    pub fn planned_errors(&self) -> Vec<Error> {
+        let h = self.p.horizon;
+        let x = &self.solver.solution.x;
+        (1..=h).map(|j| std::array::from_fn(|k| x[e_col(h, j, k)])).collect()
+    }
+
+    /// The reference points of the last step, r_0 … r_p.
+    pub fn horizon_refs(&self) -> &[RefPoint] {
+        &self.refs
+    }
+}
