@@ -147,6 +147,13 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
         out += &format!("| agent coverage step (cell + centroid), {n} robots in the frame | {us:.1} µs |\n");
         eprintln!("coverage {n}: {us:.1} µs");
     }
+    for horizon in [15usize, 30] {
+        let (med, p99) = mpc_step_us(horizon, if quick { 100 } else { 1000 });
+        out += &format!(
+            "| LTV MPC step (predict + linearise + update + clarabel solve), horizon {horizon} | {med:.0} µs (p99 {p99:.0} µs) |\n"
+        );
+        eprintln!("mpc p={horizon}: {med:.0} µs (p99 {p99:.0})");
+    }
     let tmp = std::env::temp_dir().join(format!("pushswarm-bench-{}", std::process::id()));
     let goto20 = scenarios.join("goto-20.toml");
     let repeats = if quick { 1 } else { 3 };
@@ -163,4 +170,41 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
     out += &format!("| goto-1 lockstep, multi-process: frame → command round trip (sim → router → agent → router → sim) | {rtt1:.2} ms (p99 {p991:.2} ms) |\n");
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)
+}
+
+/// Median and p99 wall time of one LTV MPC step (µs): a robot pushing along an S-curve
+/// under the pushing constraint (2.57) with six disc obstacles beside the path (2.61),
+/// the plant a unicycle integrating the commands.
+pub fn mpc_step_us(horizon: usize, steps: usize) -> (f64, f64) {
+    use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
+    use control::reference::Trajectory;
+    let path: Vec<[f64; 2]> = (0..=400)
+        .map(|i| i as f64 / 400.0)
+        .map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()])
+        .collect();
+    let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
+    let obstacles: Vec<DiscObstacle> =
+        (0..6).map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 }).collect();
+    let mut mpc = LtvMpc::new(MpcParams { horizon, ..MpcParams::default() });
+    let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
+    let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
+    let mut times = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let t = (k as f64 * 0.1) % traj.duration();
+        if k > 0 && t < 0.1 {
+            x = [0.0, 0.01, 0.0, 0.0, 0.0];
+            mpc.reset();
+        }
+        let s = Instant::now();
+        let out = mpc.step(&x, &traj, t, Some(push), &obstacles);
+        times.push(s.elapsed().as_secs_f64() * 1e6);
+        for _ in 0..10 {
+            x[0] += 0.01 * x[2].cos() * out.v;
+            x[1] += 0.01 * x[2].sin() * out.v;
+            x[2] += 0.01 * out.omega;
+        }
+        x[3] = out.v;
+        x[4] = out.omega;
+    }
+    crate::roles::simulator_node::median_p99(&mut times)
 }

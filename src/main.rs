@@ -115,6 +115,8 @@ enum Cmd {
     },
     /// Only the agent coverage-step benchmark.
     BenchCoverage,
+    /// Only the LTV MPC step benchmark.
+    BenchMpc,
     /// Write the JSON Schemas of every message into a folder.
     Schema { dir: PathBuf },
 }
@@ -259,6 +261,13 @@ fn main() -> ExitCode {
         Cmd::BenchCoverage => {
             for n in [8usize, 20, 100, 1000] {
                 println!("coverage step, {n} robots: {:.1} µs", pushswarm::bench::coverage_step_us(n, 400));
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::BenchMpc => {
+            for horizon in [15usize, 30] {
+                let (med, p99) = pushswarm::bench::mpc_step_us(horizon, 2000);
+                println!("LTV MPC step, horizon {horizon}: median {med:.0} µs, p99 {p99:.0} µs");
             }
             ExitCode::SUCCESS
         }

@@ -464,6 +464,10 @@ fn settings() -> DefaultSettings<f64> {
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
         .max_iter(60)
+        // A control step needs a good solution, not eight digits of one.
+        .tol_gap_abs(1e-6)
+        .tol_gap_rel(1e-6)
+        .tol_feas(1e-6)
         .build()
         .expect("valid clarabel settings")
 }
