@@ -1,0 +1,1 @@
+//! A* over pushes, thesis Algorithms 1–2.
