@@ -178,10 +178,8 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
 pub fn mpc_step_us(horizon: usize, steps: usize) -> (f64, f64) {
     use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
     use control::reference::Trajectory;
-    let path: Vec<[f64; 2]> = (0..=400)
-        .map(|i| i as f64 / 400.0)
-        .map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()])
-        .collect();
+    let path: Vec<[f64; 2]> =
+        (0..=400).map(|i| i as f64 / 400.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
     let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
     let obstacles: Vec<DiscObstacle> =
         (0..6).map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 }).collect();

@@ -57,9 +57,12 @@ impl Cubic {
         let (a, b) = self.coeffs();
         let s1 = s - 1.0;
         let d1 = |i: usize, pi: f64, pf: f64| {
-            3.0 * s * s * pf - 3.0 * s1 * s1 * pi + a[i] * (3.0 * s * s - 2.0 * s) + b[i] * (3.0 * s * s - 4.0 * s + 1.0)
+            3.0 * s * s * pf - 3.0 * s1 * s1 * pi
+                + a[i] * (3.0 * s * s - 2.0 * s)
+                + b[i] * (3.0 * s * s - 4.0 * s + 1.0)
         };
-        let d2 = |i: usize, pi: f64, pf: f64| 6.0 * s * pf - 6.0 * s1 * pi + a[i] * (6.0 * s - 2.0) + b[i] * (6.0 * s - 4.0);
+        let d2 =
+            |i: usize, pi: f64, pf: f64| 6.0 * s * pf - 6.0 * s1 * pi + a[i] * (6.0 * s - 2.0) + b[i] * (6.0 * s - 4.0);
         let (xi, yi, xf, yf) = (self.start[0], self.start[1], self.end[0], self.end[1]);
         ([d1(0, xi, xf), d1(1, yi, yf)], [d2(0, xi, xf), d2(1, yi, yf)])
     }
@@ -143,7 +146,9 @@ pub fn shortest_stable(start: Pose, end: Pose, lim: &CurvatureLimits, samples: u
     };
     // One constraint per sample and side of (2.7), g ≤ 0.
     let cons: Vec<_> = (0..=samples)
-        .flat_map(|q| [lim.plus, lim.minus].map(|r| curvature_constraint(start, end, chord, q as f64 / samples as f64, r)))
+        .flat_map(|q| {
+            [lim.plus, lim.minus].map(|r| curvature_constraint(start, end, chord, q as f64 / samples as f64, r))
+        })
         .collect();
     let bounds = [(1e-3 * chord, k_max), (1e-3 * chord, k_max)];
     let tols = StopTols { ftol_rel: 1e-6, ..StopTols::default() };

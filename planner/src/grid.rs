@@ -56,10 +56,7 @@ impl OccupancyGrid {
     }
 
     pub fn cell_center(&self, i: usize, j: usize) -> P2 {
-        [
-            self.origin[0] + (i as f64 + 0.5) * self.resolution,
-            self.origin[1] + (j as f64 + 0.5) * self.resolution,
-        ]
+        [self.origin[0] + (i as f64 + 0.5) * self.resolution, self.origin[1] + (j as f64 + 0.5) * self.resolution]
     }
 
     /// The cell holding a point, if inside the grid.
@@ -236,7 +233,7 @@ mod tests {
         let obstacles = vec![moved(&rectangle(0.2, 0.2), 0.0, 0.0)];
         let g = OccupancyGrid::from_polygons([-1.0, 1.0], [-1.0, 1.0], 0.01, &obstacles, true);
         let sq = rectangle(0.09, 0.09);
-        assert!(g.polygon_collides(&sq, [0.0, 0.0, 0.0], ));
+        assert!(g.polygon_collides(&sq, [0.0, 0.0, 0.0],));
         assert!(g.polygon_collides(&sq, [0.14, 0.0, 0.0]), "overlaps by 0.5 cm");
         assert!(!g.polygon_collides(&sq, [0.165, 0.0, 0.0]), "2 cm clear");
         // Rotated by 45° its half-diagonal 6.4 cm reaches the box from 0.165.
