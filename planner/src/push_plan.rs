@@ -228,6 +228,7 @@ pub fn search(
         // Algorithm 2: the γ from the start of Γ onwards that connect to q (the first
         // `p.waypoints_per_expansion` of them).
         let mut found = 0;
+        #[allow(clippy::needless_range_loop)] // i is a waypoint index, used for more than `along`
         for i in 0..q.at.max(1) {
             if found >= p.waypoints_per_expansion {
                 break;
@@ -356,13 +357,25 @@ mod tests {
         }
         let first = plan2.pushes[0].from;
         assert!(geo::dist([first[0], first[1]], [0.0, 0.0]) < 1e-9 && first[2].abs() < 1e-9);
-        // Turned by π/2 on the spot at the end of a straight line: no cubic pushes
-        // through an S-bend within r_lim (checked by brute force over k_i, k_f up to 6 m
-        // while writing this), so the search reports failure and the supervisor's
-        // preemptive push takes over.
+        // Turned by π/2 on the spot at the end of a straight line: no single cubic pushes
+        // through that S-bend within r_lim (checked by brute force over k_i, k_f up to
+        // 6 m), so with the thesis's waypoint orientations alone the search fails; the
+        // orientation offsets let it turn the box over several pushes.
         let gamma = densify(&[[0.0, 0.0], [1.0, 0.0]], 0.1);
-        let e = search(&g, &p, &gamma, start, [1.0, 0.0, PI / 2.0], &sp).unwrap_err();
+        let target = [1.0, 0.0, PI / 2.0];
+        let only_tangent = SearchParams { heading_offsets: vec![0.0], ..SearchParams::default() };
+        let e = search(&g, &p, &gamma, start, target, &only_tangent).unwrap_err();
         assert!(matches!(e, PlanError::NoPushSequence { .. }), "{e:?}");
+        let plan3 = search(&g, &p, &gamma, start, target, &sp).unwrap();
+        assert!(plan3.pushes.len() >= 2);
+        let end = plan3.pushes.last().unwrap().to;
+        assert!(geo::dist([end[0], end[1]], [1.0, 0.0]) < 1e-6 && wrap_angle(end[2] - PI / 2.0).abs() < 1e-6);
+        for w in plan3.pushes.windows(2) {
+            // Consecutive pushes meet: the object is where the previous push left it.
+            for k in 0..3 {
+                assert!((wrap_angle(w[0].to[k] - w[1].from[k])).abs() < 1e-6, "{:?} vs {:?}", w[0].to, w[1].from);
+            }
+        }
     }
 
     #[test]
