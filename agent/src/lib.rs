@@ -3,6 +3,8 @@
 
 pub mod coverage;
 pub mod goto;
+pub mod solo;
+pub mod supervisor;
 
 use coverage::{Coverage, SwarmParams};
 use goto::Goto;
@@ -17,6 +19,8 @@ pub struct Agent {
     steps_per_rev: u32,
     goto: Goto,
     coverage: Coverage,
+    scenario: Scenario,
+    solo: Option<solo::Solo>,
 }
 
 /// Rounds a wheel speed to the motor's resolution: e-puck steppers take whole steps/s.
@@ -40,6 +44,8 @@ impl Agent {
                 [a.x[0], a.x[1], a.y[0], a.y[1]],
                 scenario.robot_model.footprint_radius(),
             ),
+            scenario: scenario.clone(),
+            solo: None,
         }
     }
 
@@ -59,7 +65,38 @@ impl Agent {
     ) -> (WheelCommand, AgentStatus) {
         let me = frame.robot(self.id);
         let mut beacon = None;
+        let mut phase = None;
+        let mut report = None;
+        let mut detail = String::new();
         let (wheels, behaviour, state, distance) = match (&task.kind, me) {
+            (TaskKind::Push { robot, object, target }, Some(_)) if *robot == self.id => {
+                if self.solo.is_none() {
+                    let tol = match &self.scenario.task {
+                        protocol::scenario::TaskSpec::Push { tolerance_m, heading_tolerance_rad, .. } => {
+                            (*tolerance_m, *heading_tolerance_rad)
+                        }
+                        _ => (0.05, 0.15),
+                    };
+                    match solo::Solo::new(self.id, *object, &self.scenario, tol) {
+                        Ok(s) => self.solo = Some(s),
+                        Err(e) => detail = e,
+                    }
+                }
+                match self.solo.as_mut() {
+                    Some(s) => {
+                        let out = s.step(frame, *target);
+                        phase = Some(out.phase.as_str().to_string());
+                        report = Some(s.report.clone());
+                        detail.clone_from(&s.detail);
+                        (out.wheels, "solo", out.phase.as_str(), out.distance)
+                    }
+                    None => {
+                        phase = Some("failed".to_string());
+                        ((0.0, 0.0), "solo", "failed", None)
+                    }
+                }
+            }
+            (TaskKind::Push { .. }, Some(_)) => ((0.0, 0.0), "idle", "not_the_pusher", None),
             (TaskKind::Swarm { object, targets, active, r_man, sigma_x, sigma_y, dt_s, gain, .. }, Some(_)) => {
                 let idx = frame.robots.iter().position(|r| r.id == self.id).unwrap_or(0);
                 let p = SwarmParams {
@@ -96,15 +133,17 @@ impl Agent {
             left_rad_s: quantize(l, self.steps_per_rev),
             right_rad_s: quantize(r, self.steps_per_rev),
             beacon,
+            phase,
         };
         let status = AgentStatus {
             seq: frame.seq,
             time_s: frame.time_s,
             robot: self.id,
             behaviour: behaviour.into(),
-            state: state.into(),
+            state: if detail.is_empty() { state.into() } else { format!("{state}: {detail}") },
             goal_distance_m: distance,
             rejected_messages: rejected,
+            report,
         };
         (cmd, status)
     }

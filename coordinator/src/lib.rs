@@ -4,7 +4,9 @@
 
 use mechanics::kinematics::wrap_angle;
 use protocol::scenario::{MeanSource, Scenario, TaskSpec};
-use protocol::{Density, RobotGoal, RunSummary, TargetResult, Task, TaskKind, TickAck, WorldFrame};
+use protocol::{
+    AgentStatus, Density, PushReport, RobotGoal, RunSummary, TargetResult, Task, TaskKind, TickAck, WorldFrame,
+};
 use serde_json::{json, Map, Value};
 use swarm::potential::{self, Field};
 
@@ -16,6 +18,9 @@ pub struct Coordinator {
     current: TaskKind,
     version: u64,
     consensus_error: Vec<f64>,
+    /// The pushing robot's latest report and state text (single-robot pushing).
+    report: Option<PushReport>,
+    last_state: String,
 }
 
 /// What the coordinator publishes after frame k.
@@ -40,6 +45,7 @@ impl Coordinator {
         let n = match &sc.task {
             TaskSpec::Goto { .. } => sc.robots.len(),
             TaskSpec::Swarm { targets, .. } => targets.len(),
+            TaskSpec::Push { .. } => 1,
         };
         let mut c = Self {
             sc,
@@ -48,6 +54,8 @@ impl Coordinator {
             current: TaskKind::Idle,
             version: 1,
             consensus_error: Vec::new(),
+            report: None,
+            last_state: String::new(),
         };
         c.current = c.kind(0);
         c
@@ -89,6 +97,22 @@ impl Coordinator {
                     gain: *gain,
                 }
             }
+            TaskSpec::Push { robot, object, target, .. } => {
+                TaskKind::Push { robot: *robot, object: *object, target: *target }
+            }
+        }
+    }
+
+    /// An agent's status: the pushing robot's report goes into the summary. Wall-clock
+    /// figures only; completion is judged from the frames.
+    pub fn on_status(&mut self, status: &AgentStatus) {
+        if let TaskSpec::Push { robot, .. } = &self.sc.task {
+            if status.robot == *robot {
+                if status.report.is_some() {
+                    self.report.clone_from(&status.report);
+                }
+                self.last_state.clone_from(&status.state);
+            }
         }
     }
 
@@ -124,6 +148,7 @@ impl Coordinator {
                     pose: protocol::Pose2::new(r.pose[0], r.pose[1], r.pose[2]),
                     twist: Default::default(),
                     beacon: None,
+                    phase: None,
                 })
                 .collect(),
             objects: self
@@ -270,7 +295,56 @@ impl Coordinator {
                 self.summary = Some(summary.clone());
                 self.advance(frame, TaskKind::Done, Some(summary))
             }
+            TaskSpec::Push { .. } => self.step_push(frame, out_of_time),
         }
+    }
+
+    /// Single-robot pushing: the run ends when the robot's behaviour reports `done`
+    /// (plan executed) or `failed`, or at the time limit; it succeeds when the object
+    /// ended within the task's tolerances of the target.
+    fn step_push(&mut self, frame: &WorldFrame, out_of_time: bool) -> CoordinatorStep {
+        let TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = self.sc.task.clone() else {
+            unreachable!("push scenario")
+        };
+        let phase = frame.robot(robot).and_then(|r| r.phase.clone());
+        let (done, failed) = (phase.as_deref() == Some("done"), phase.as_deref() == Some("failed"));
+        if !(done || failed || out_of_time) {
+            let kind = self.current.clone();
+            return self.advance(frame, kind, None);
+        }
+        let o = frame.objects.iter().find(|o| o.id == object);
+        let (pos_err, rot_err) = o.map_or((f64::INFINITY, f64::INFINITY), |o| {
+            ((o.pose.x - target[0]).hypot(o.pose.y - target[1]), wrap_angle(o.pose.theta - target[2]).abs())
+        });
+        let within = pos_err <= tolerance_m && rot_err <= heading_tolerance_rad;
+        let success = done && within;
+        if success {
+            self.reached[0] = Some(frame.time_s);
+        }
+        let reason = if failed {
+            format!("the pushing behaviour failed: {}", self.last_state)
+        } else if done && !within {
+            format!(
+                "plan executed, but the object ended {pos_err:.3} m and {rot_err:.3} rad from the target \
+                 (tolerance {tolerance_m} m, {heading_tolerance_rad} rad)"
+            )
+        } else if done {
+            "object at the target".to_string()
+        } else {
+            format!("time limit {} s", self.sc.time.limit_s)
+        };
+        let mut metrics = Map::new();
+        metrics.insert("final_position_error_m".into(), json!(pos_err));
+        metrics.insert("final_orientation_error_rad".into(), json!(rot_err));
+        metrics.insert("total_time_s".into(), json!(frame.time_s));
+        if let Some(r) = &self.report {
+            if let Ok(Value::Object(m)) = serde_json::to_value(r) {
+                metrics.extend(m);
+            }
+        }
+        let summary = self.summarize(frame, success, reason, metrics);
+        self.summary = Some(summary.clone());
+        self.advance(frame, TaskKind::Done, Some(summary))
     }
 
     /// Consensus mode: how far the agents' estimates (their beacons) are from the mean.
@@ -319,6 +393,9 @@ impl Coordinator {
                 .collect(),
             TaskSpec::Swarm { targets, object, .. } => {
                 targets.iter().map(|t| format!("object {object} -> ({:.3}, {:.3})", t[0], t[1])).collect()
+            }
+            TaskSpec::Push { object, target, .. } => {
+                vec![format!("object {object} -> ({:.3}, {:.3}, {:.3})", target[0], target[1], target[2])]
             }
         }
     }

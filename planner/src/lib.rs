@@ -7,6 +7,7 @@
 pub mod cubic;
 pub mod grid;
 pub mod push_plan;
+pub mod route;
 pub mod rrt_star;
 
 /// Why planning failed.

@@ -111,6 +111,9 @@ impl Validate for WheelCommand {
         if let Some(b) = self.beacon {
             b.iter().try_for_each(|v| finite("beacon", *v))?;
         }
+        if self.phase.as_ref().is_some_and(|p| p.len() > 64) {
+            return Err("phase is longer than 64 bytes".into());
+        }
         Ok(())
     }
 }
@@ -131,6 +134,9 @@ impl Validate for Task {
                     finite(&format!("goals[{i}].theta"), t)?;
                 }
             }
+        }
+        if let TaskKind::Push { target, .. } = &self.kind {
+            target.iter().try_for_each(|v| finite("target", *v))?;
         }
         Ok(())
     }

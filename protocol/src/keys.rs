@@ -56,6 +56,9 @@ impl Keys {
     pub fn status(&self, robot: u32) -> String {
         format!("{}/robot/{robot}/status", self.root)
     }
+    pub fn all_statuses(&self) -> String {
+        format!("{}/robot/*/status", self.root)
+    }
     pub fn alive(&self, role: &str, id: &str) -> String {
         format!("{}/alive/{role}/{id}", self.root)
     }

@@ -38,6 +38,10 @@ pub struct RobotState {
     /// [x, y] and its neighbour count), relayed like a radio beacon; absent if none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beacon: Option<[f64; 3]>,
+    /// The phase its behaviour reported with its previous command (`pushing`, `done`,
+    /// ...), relayed so that the coordinator judges completion from the frame, in step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<String>,
 }
 
 /// One movable object in a world frame.
@@ -85,6 +89,9 @@ pub struct WheelCommand {
     /// A broadcast for the neighbours, relayed in the next frame (see [`RobotState`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beacon: Option<[f64; 3]>,
+    /// The behaviour's phase, relayed in the next frame (see [`RobotState`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<String>,
 }
 
 /// A goal for one robot in a `goto` task.
@@ -125,6 +132,9 @@ pub enum TaskKind {
         /// Gain of u = k (C_V − p), 1/s.
         gain: f64,
     },
+    /// Single-robot pushing (thesis ch. 2): robot `robot` plans, positions, approaches,
+    /// pushes and changes sides until object `object` is at `target` [x, y, θ].
+    Push { robot: u32, object: u32, target: [f64; 3] },
     /// The run is over: stop.
     Done,
 }
@@ -200,6 +210,31 @@ pub struct AgentStatus {
     pub goal_distance_m: Option<f64>,
     /// Messages this agent rejected so far (bad payloads).
     pub rejected_messages: u64,
+    /// Figures of a pushing behaviour, when it has them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub report: Option<PushReport>,
+}
+
+/// What a single-robot pushing behaviour did (thesis ch. 2). Wall-clock figures live
+/// here, never in frames, so that frames stay deterministic.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct PushReport {
+    /// Pushes executed (preemptive pushes included).
+    pub pushes: u32,
+    pub side_changes: u32,
+    /// Planner calls and how many failed (each failure leads to a preemptive push).
+    pub plans: u32,
+    pub plan_failures: u32,
+    /// Re-plans after the contact was lost while pushing.
+    pub replans: u32,
+    /// Wall time spent planning, s.
+    pub planning_time_s: f64,
+    /// MPC steps, solver failures, and solve times (clarabel's own timer), ms.
+    pub mpc_steps: u64,
+    pub mpc_failures: u64,
+    pub mpc_solve_median_ms: f64,
+    pub mpc_solve_p99_ms: f64,
+    pub mpc_solve_max_ms: f64,
 }
 
 /// The simulator's timing report, published once at the end of a run (wall-clock

@@ -361,6 +361,28 @@ pub enum TaskSpec {
         /// ... and the object size s, m.
         delta_object_size_m: Option<f64>,
     },
+    /// Single-robot pushing (thesis ch. 2): robot `robot` moves object `object` to
+    /// `target` [x, y, θ] by pushing, planning around the obstacles.
+    Push {
+        #[serde(default)]
+        robot: u32,
+        #[serde(default)]
+        object: u32,
+        target: [f64; 3],
+        /// The run succeeds when the behaviour has executed its plan and the object is
+        /// this close to the target, m and rad.
+        #[serde(default = "default_push_tolerance")]
+        tolerance_m: f64,
+        #[serde(default = "default_push_heading_tolerance")]
+        heading_tolerance_rad: f64,
+    },
+}
+
+fn default_push_tolerance() -> f64 {
+    0.05
+}
+fn default_push_heading_tolerance() -> f64 {
+    0.15
 }
 
 /// Who estimates the swarm mean p̄.
@@ -409,11 +431,60 @@ impl Default for GotoParams {
     }
 }
 
+/// Parameters of the single-robot pushing behaviour (thesis ch. 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct PushParams {
+    /// Robot speed while pushing, m/s.
+    pub push_speed: f64,
+    /// Robot speed while positioning, m/s.
+    pub travel_speed: f64,
+    /// Robot speed of the final approach to contact, m/s.
+    pub approach_speed: f64,
+    /// Distance from the pushing pose at which positioning ends and the approach starts, m.
+    pub safe_distance_m: f64,
+    /// Floor friction the controller and planner assume (None: the object's own); the
+    /// plant may differ by `noise.friction_mismatch`.
+    pub model_floor_friction: Option<f64>,
+    /// Bumper–object friction the controller assumes (None: the object's contact friction).
+    pub model_contact_friction: Option<f64>,
+    /// Horizon of the LTV MPC, steps of `time.tick_s`.
+    pub mpc_horizon: usize,
+    /// Occupancy grid cell, m.
+    pub grid_resolution_m: f64,
+    /// Extra clearance kept from obstacles by the planner, m.
+    pub clearance_margin_m: f64,
+    /// Preemptive pushes tried when the planner fails, before the task fails.
+    pub preemptive_tries: u32,
+    /// Re-plans from where the object ended when it missed the target by more than the
+    /// task's tolerance (0 = execute the plan once, as the thesis does).
+    pub corrections: u32,
+}
+
+impl Default for PushParams {
+    fn default() -> Self {
+        Self {
+            push_speed: 0.03,
+            travel_speed: 0.06,
+            approach_speed: 0.02,
+            safe_distance_m: 0.06,
+            model_floor_friction: None,
+            model_contact_friction: None,
+            mpc_horizon: 15,
+            grid_resolution_m: 0.02,
+            clearance_margin_m: 0.01,
+            preemptive_tries: 8,
+            corrections: 0,
+        }
+    }
+}
+
 /// Controller parameters, per behaviour.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSpec {
     pub goto: GotoParams,
+    pub push: PushParams,
 }
 
 /// Measurement noise and latency of the motion-capture stand-in.
@@ -426,6 +497,10 @@ pub struct NoiseSpec {
     pub pose_std_rad: f64,
     /// Frames are published this many ticks late.
     pub latency_ticks: u32,
+    /// The plant's floor friction of every object is its nominal value times
+    /// (1 + u), u drawn uniformly from [−m, m] with the run's seed: the controller's
+    /// model is off by up to this fraction.
+    pub friction_mismatch: f64,
 }
 
 /// A resolved scenario: every robot placed, every default filled in.
@@ -884,6 +959,31 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
                 );
             }
         }
+        TaskSpec::Push { .. } => {} // checked below
+    }
+    if let TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = &task {
+        positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+        positive(cx, &tsp, "task.heading_tolerance_rad", *heading_tolerance_rad)?;
+        if *robot as usize >= robots.len() {
+            return cx.err(Some(tsp), "task.robot", format!("there is no robot {robot} ({} robots)", robots.len()));
+        }
+        let Some(o) = objects.get(*object as usize) else {
+            return cx.err(
+                Some(tsp),
+                "task.object",
+                format!("there is no object {object} ({} objects)", objects.len()),
+            );
+        };
+        if !matches!(model.bumper, Bumper::Flat { .. }) {
+            return cx.err(Some(tsp), "task", "mode \"push\" needs a robot_model with a flat bumper");
+        }
+        let placed = geo::transform(&o.shape.outline(), target[0], target[1], target[2]);
+        if placed.iter().any(|p| !arena.contains(*p, 0.0)) {
+            return cx.err(Some(tsp), "task.target", format!("target {target:?} puts the object outside the arena"));
+        }
+        if let Some(j) = obstacles.iter().position(|ob| ob.overlaps_polygon(&placed)) {
+            return cx.err(Some(tsp), "task.target", format!("target {target:?} puts the object inside obstacle {j}"));
+        }
     }
     let (csp, controller) = split(raw.controller);
     let g = &controller.goto;
@@ -893,7 +993,20 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
     if !(g.speed_fraction > 0.0 && g.speed_fraction <= 1.0) {
         return cx.err(Some(csp), "controller.goto.speed_fraction", "must be in (0, 1]");
     }
+    let pp = &controller.push;
+    positive(cx, &csp, "controller.push.push_speed", pp.push_speed)?;
+    positive(cx, &csp, "controller.push.travel_speed", pp.travel_speed)?;
+    positive(cx, &csp, "controller.push.approach_speed", pp.approach_speed)?;
+    positive(cx, &csp, "controller.push.safe_distance_m", pp.safe_distance_m)?;
+    positive(cx, &csp, "controller.push.grid_resolution_m", pp.grid_resolution_m)?;
+    non_negative(cx, &csp, "controller.push.clearance_margin_m", pp.clearance_margin_m)?;
+    if pp.mpc_horizon < 2 {
+        return cx.err(Some(csp), "controller.push.mpc_horizon", "must be at least 2");
+    }
     let (nsp, noise) = split(raw.noise);
+    if !(0.0..1.0).contains(&noise.friction_mismatch) {
+        return cx.err(Some(nsp), "noise.friction_mismatch", "must be in [0, 1)");
+    }
     non_negative(cx, &nsp, "noise.pose_std_m", noise.pose_std_m)?;
     non_negative(cx, &nsp, "noise.pose_std_rad", noise.pose_std_rad)?;
 

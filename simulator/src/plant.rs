@@ -2,8 +2,9 @@
 
 use crate::bodies::{self, GRAVITY};
 use crate::traction::{TyreParams, Wheel};
-use protocol::scenario::Scenario;
+use protocol::scenario::{ObjectSpec, Scenario};
 use protocol::{ObjectState, Pose2, RobotState, Twist2, WorldFrame};
+use rand::{Rng, SeedableRng};
 use rapier3d_f64::prelude::*;
 
 struct RobotBody {
@@ -53,7 +54,17 @@ impl Plant {
                 cmd: [0.0; 2],
             })
             .collect();
-        let objects = sc.objects.iter().map(|o| bodies::object(&mut world, o)).collect();
+        // Model mismatch: the plant's floor friction is off the nominal by a seeded factor.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(sc.seed ^ 0x5eed_f10e);
+        let m = sc.noise.friction_mismatch;
+        let objects = sc
+            .objects
+            .iter()
+            .map(|o| {
+                let factor = if m > 0.0 { 1.0 + rng.gen_range(-m..=m) } else { 1.0 };
+                bodies::object(&mut world, &ObjectSpec { floor_friction: o.floor_friction * factor, ..o.clone() })
+            })
+            .collect();
         let m = &sc.robot_model;
         Self {
             world,
@@ -142,7 +153,7 @@ impl Plant {
                 .enumerate()
                 .map(|(i, r)| {
                     let (pose, twist) = self.state(r.handle);
-                    RobotState { id: i as u32, pose, twist, beacon: None }
+                    RobotState { id: i as u32, pose, twist, beacon: None, phase: None }
                 })
                 .collect(),
             objects: self

@@ -6,7 +6,7 @@ use super::STARTUP_PATIENCE;
 use crate::bus::{self, Error};
 use coordinator::Coordinator;
 use protocol::keys::Keys;
-use protocol::{encode, RejectCounter, RunSummary, Scenario, WorldFrame};
+use protocol::{encode, AgentStatus, RejectCounter, RunSummary, Scenario, WorldFrame};
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
@@ -26,6 +26,12 @@ struct State {
 }
 
 impl State {
+    fn on_status(&mut self, key: &str, bytes: &[u8]) {
+        if let Some(status) = self.rejects.decode::<AgentStatus>(key, bytes) {
+            self.c.on_status(&status);
+        }
+    }
+
     fn on_frame(&mut self, key: &str, bytes: &[u8]) {
         let Some(frame) = self.rejects.decode::<WorldFrame>(key, bytes) else { return };
         let step = self.c.step(&frame);
@@ -82,6 +88,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         done: Some(done_tx),
     }));
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
+    let _statuses = bus::dispatch(&s, keys.all_statuses(), state.clone(), State::on_status).await?;
     let (tx, mut alive) = tokio::sync::mpsc::unbounded_channel();
     let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, |k, up| (k, up)).await?;
     let _token = s.liveliness().declare_token(keys.alive("coordinator", "0")).await?;

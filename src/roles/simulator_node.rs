@@ -36,6 +36,7 @@ struct Tick {
     cmds: Vec<Option<[f64; 2]>>,
     /// Each robot's newest broadcast, relayed in the next frame.
     beacons: Vec<Option<[f64; 3]>>,
+    phases: Vec<Option<String>>,
     task_version: u64,
     last_answer: Instant,
     summary: bool,
@@ -65,12 +66,14 @@ impl Tick {
                 }
                 *slot = Some([c.left_rad_s, c.right_rad_s]);
                 self.beacons[c.robot as usize] = c.beacon;
+                self.phases[c.robot as usize] = c.phase;
                 self.last_answer = Instant::now();
                 matches!(self.lockstep.gate(self.now()), Gate::Step { .. })
             }
             Clock::Realtime => {
                 *slot = Some([c.left_rad_s, c.right_rad_s]);
                 self.beacons[c.robot as usize] = c.beacon;
+                self.phases[c.robot as usize] = c.phase;
                 let now = self.now();
                 self.watchdog.fed(c.robot, now);
                 false
@@ -115,6 +118,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         watchdog: Watchdog::new(n, scenario.time.watchdog_s),
         cmds: vec![None; n],
         beacons: vec![None; n],
+        phases: vec![None; n],
         task_version: 0,
         last_answer: Instant::now(),
         summary: false,
@@ -197,8 +201,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         {
             let mut g = tick.lock().map_err(|_| "poisoned")?;
             frame.task_version = if clock == Clock::Lockstep { g.task_version } else { 0 };
-            for (r, b) in frame.robots.iter_mut().zip(&g.beacons) {
+            for ((r, b), ph) in frame.robots.iter_mut().zip(&g.beacons).zip(&g.phases) {
                 r.beacon = *b;
+                r.phase.clone_from(ph);
             }
             let now = g.now();
             g.lockstep.begin(k, now);

@@ -1,0 +1,556 @@
+//! The `solo` behaviour (thesis ch. 2): one robot moves an object to a target pose by
+//! itself. It plans (RRT* + A* over pushes, [`planner`]), then runs the supervision FSM
+//! ([`crate::supervisor`], §2.5): position at a safe distance from the side to push, approach
+//! to contact, push along each planned path under the LTV MPC with the pushing
+//! constraint ([`control::ltv_mpc`], §2.4.7), back off and change sides, and recover
+//! from planner failures with preemptive random-curvature pushes and from a lost
+//! contact by re-planning.
+
+use crate::quantize;
+use crate::supervisor::{AfterPush, Phase, Plan, Segment};
+use control::error_model::State;
+use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
+use control::reference::Trajectory;
+use mechanics::geometry as geo;
+use mechanics::kinematics::{wrap_angle, DiffDrive};
+use mechanics::stable_push::LimitSurface;
+use mechanics::P2;
+use planner::cubic::Pose;
+use planner::grid::OccupancyGrid;
+use planner::push_plan::{search, Pusher, SearchParams};
+use planner::rrt_star::{self, RrtParams};
+use planner::{route, PlanError};
+use protocol::scenario::{Bumper, PushParams, Scenario};
+use protocol::{PushReport, WorldFrame};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+/// Length of a preemptive push, m.
+const PREEMPTIVE_LENGTH_M: f64 = 0.15;
+/// Spacing of the waypoints Γ handed from RRT* to the A* layer, m.
+const WAYPOINT_SPACING_M: f64 = 0.1;
+/// The contact counts as lost when the object is this far from where the robot's pose
+/// says it should be, for `LOST_TICKS` ticks in a row.
+const LOST_DISTANCE_M: f64 = 0.03;
+const LOST_ANGLE_RAD: f64 = 0.35;
+const LOST_TICKS: u32 = 10;
+
+/// What the robot is doing within a phase.
+#[derive(Clone, Debug)]
+enum Motion {
+    /// Turn in place to a heading.
+    Turn(f64),
+    /// Follow a trajectory with the MPC (time along it in `t`).
+    Track {
+        traj: Trajectory,
+        t: f64,
+    },
+    Hold,
+}
+
+pub struct SoloOutput {
+    pub wheels: (f64, f64),
+    pub phase: Phase,
+    /// Distance of the object from its target, m.
+    pub distance: Option<f64>,
+}
+
+pub struct Solo {
+    robot: u32,
+    object: u32,
+    p: PushParams,
+    drive: DiffDrive,
+    steps_per_rev: u32,
+    dt: f64,
+    body_radius: f64,
+    outline: Vec<P2>,
+    circumradius: f64,
+    pusher: Pusher,
+    grid: OccupancyGrid,
+    cells: Vec<P2>,
+    mpc: LtvMpc,
+    rng: ChaCha8Rng,
+    phase: Phase,
+    plan: Plan,
+    current: Option<Segment>,
+    motion: Motion,
+    /// A route waiting for the turn in place that precedes it.
+    pre_turn: Option<(f64, Trajectory)>,
+    /// Velocities commanded at the previous step (the MPC's velocity state).
+    cmd: (f64, f64),
+    target: Option<[f64; 3]>,
+    tolerance: (f64, f64),
+    corrections_left: u32,
+    lost: u32,
+    obstacles: Vec<DiscObstacle>,
+    solve_ms: Vec<f64>,
+    pub report: PushReport,
+    /// Why it failed, or what it is doing, for the status message.
+    pub detail: String,
+}
+
+impl Solo {
+    /// The behaviour of robot `robot` pushing object `object` of the scenario.
+    pub fn new(robot: u32, object: u32, sc: &Scenario, tolerance: (f64, f64)) -> Result<Self, String> {
+        let o = sc.objects.get(object as usize).ok_or_else(|| format!("no object {object}"))?;
+        let Bumper::Flat { width, offset, .. } = sc.robot_model.bumper else {
+            return Err("single-robot pushing needs a flat bumper".into());
+        };
+        let p = sc.controller.push.clone();
+        let outline = o.shape.outline();
+        let mu_floor = p.model_floor_friction.unwrap_or(o.floor_friction);
+        let mu_contact = p.model_contact_friction.unwrap_or(o.contact_friction.min(sc.robot_model.contact_friction));
+        let ls = LimitSurface::of_footprint(&outline, o.mass, mu_floor);
+        let body_radius = sc.robot_model.body_radius;
+        let pusher = Pusher::new(&outline, &ls, width, offset, mu_contact, body_radius + p.clearance_margin_m);
+        let polys: Vec<Vec<P2>> = sc.obstacles.iter().map(|ob| ob.outline()).collect();
+        let grid = OccupancyGrid::from_polygons(sc.arena.x, sc.arena.y, p.grid_resolution_m, &polys, sc.arena.walls);
+        let cells = grid.occupied_centres();
+        let drive = sc.robot_model.diff_drive();
+        let mpc = LtvMpc::new(MpcParams {
+            horizon: p.mpc_horizon,
+            ts: sc.time.tick_s,
+            wheel_speed_max: drive.max_speed() * 0.9,
+            axle_length: drive.axle_length,
+            ..MpcParams::default()
+        });
+        Ok(Solo {
+            robot,
+            object,
+            drive,
+            steps_per_rev: sc.robot_model.steps_per_rev,
+            dt: sc.time.tick_s,
+            body_radius,
+            circumradius: geo::enclosing_circle(&pusher.outline).1,
+            outline: pusher.outline.clone(),
+            pusher,
+            grid,
+            cells,
+            mpc,
+            rng: ChaCha8Rng::seed_from_u64(sc.seed ^ (0x501 + robot as u64)),
+            phase: Phase::Idle,
+            plan: Plan::default(),
+            current: None,
+            motion: Motion::Hold,
+            pre_turn: None,
+            cmd: (0.0, 0.0),
+            target: None,
+            tolerance,
+            corrections_left: p.corrections,
+            lost: 0,
+            obstacles: Vec::with_capacity(16),
+            solve_ms: Vec::new(),
+            report: PushReport::default(),
+            detail: String::new(),
+            p,
+        })
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// One control period: the wheel speeds answering `frame` for the task of pushing
+    /// the object to `target`.
+    pub fn step(&mut self, frame: &WorldFrame, target: [f64; 3]) -> SoloOutput {
+        let (Some(me), Some(obj)) = (frame.robot(self.robot), frame.objects.iter().find(|o| o.id == self.object))
+        else {
+            self.detail = "robot or object missing from the frame".into();
+            return self.output((0.0, 0.0), None);
+        };
+        let r: Pose = [me.pose.x, me.pose.y, me.pose.theta];
+        let o: Pose = [obj.pose.x, obj.pose.y, obj.pose.theta];
+        let distance = Some(geo::dist([o[0], o[1]], [target[0], target[1]]));
+        if self.target != Some(target) {
+            self.target = Some(target);
+            self.phase = Phase::Planning;
+        }
+        if self.phase == Phase::Idle {
+            self.phase = Phase::Planning;
+        }
+        if self.phase == Phase::Planning {
+            self.plan_and_start(r, o, target);
+        }
+        let vw = match self.phase {
+            Phase::Done | Phase::Failed | Phase::Idle | Phase::Planning => (0.0, 0.0),
+            _ => {
+                let vw = self.drive_motion(r, o);
+                if self.motion_finished(r) {
+                    self.next(r, o, target);
+                }
+                vw
+            }
+        };
+        let wheels = self.to_wheels(if matches!(self.phase, Phase::Done | Phase::Failed) { (0.0, 0.0) } else { vw });
+        self.output(wheels, distance)
+    }
+
+    fn output(&self, wheels: (f64, f64), distance: Option<f64>) -> SoloOutput {
+        SoloOutput { wheels, phase: self.phase, distance }
+    }
+
+    /// Wheel speeds for (v, ω), saturated and quantised; remembers what was commanded.
+    fn to_wheels(&mut self, (v, w): (f64, f64)) -> (f64, f64) {
+        let (l, r) = self.drive.wheels(v, w);
+        let (l, r) = self.drive.saturate(l, r);
+        let (l, r) = (quantize(l, self.steps_per_rev), quantize(r, self.steps_per_rev));
+        self.cmd = self.drive.unicycle(l, r);
+        (l, r)
+    }
+
+    // ------------------------------------------------------------------ planning
+
+    /// S2: plan from the object's pose; on failure, preemptive pushes (§2.5).
+    fn plan_and_start(&mut self, r: Pose, o: Pose, target: [f64; 3]) {
+        let t0 = Instant::now();
+        let result = self.plan_with_recovery(o, target);
+        self.report.planning_time_s += t0.elapsed().as_secs_f64();
+        match result {
+            Ok(segments) if segments.is_empty() => self.finish(),
+            Ok(segments) => {
+                self.plan.pending = segments.into();
+                self.start_positioning(r, o);
+            }
+            Err(e) => {
+                self.phase = Phase::Failed;
+                self.detail = format!("planning failed after {} preemptive tries: {e}", self.p.preemptive_tries);
+            }
+        }
+    }
+
+    fn plan_with_recovery(&mut self, o: Pose, target: [f64; 3]) -> Result<Vec<Segment>, PlanError> {
+        let first = self.plan_from(o, target);
+        let Err(mut err) = first else { return first };
+        for _ in 0..self.p.preemptive_tries {
+            // A random curvature the push can keep, on every side; the resulting poses
+            // sorted by their distance to the target.
+            let lim = self.pusher.sides.iter().fold((f64::NEG_INFINITY, f64::INFINITY), |(lo, hi), s| {
+                (lo.max(1.0 / s.limits.minus), hi.min(1.0 / s.limits.plus))
+            });
+            let kappa = self.rng.gen_range(lim.0..=lim.1);
+            let mut candidates: Vec<(f64, Segment, Pose)> = (0..self.pusher.sides.len())
+                .filter_map(|s| self.preemptive_push(o, s, kappa))
+                .map(|(seg, end)| {
+                    let d = geo::dist([end[0], end[1]], [target[0], target[1]])
+                        + 0.05 * wrap_angle(end[2] - target[2]).abs();
+                    (d, seg, end)
+                })
+                .collect();
+            candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (_, seg, end) in candidates {
+                match self.plan_from(end, target) {
+                    Ok(rest) => {
+                        let mut all = vec![seg];
+                        all.extend(rest);
+                        return Ok(all);
+                    }
+                    Err(e) => err = e,
+                }
+            }
+        }
+        Err(err)
+    }
+
+    /// A push of constant curvature κ on side `s` from object pose `o`, if collision-free:
+    /// the segment and the object's pose at its end (forward integration of the robot).
+    fn preemptive_push(&self, o: Pose, s: usize, kappa: f64) -> Option<(Segment, Pose)> {
+        let start = self.pusher.robot_pose(o, s);
+        let n = 30;
+        let ds = PREEMPTIVE_LENGTH_M / n as f64;
+        let mut pose = start;
+        let mut path = vec![[pose[0], pose[1]]];
+        for _ in 0..n {
+            pose[0] += ds * (pose[2] + 0.5 * kappa * ds).cos();
+            pose[1] += ds * (pose[2] + 0.5 * kappa * ds).sin();
+            pose[2] += kappa * ds;
+            let obj = self.pusher.object_pose(pose, s);
+            if !self.grid.disc_free([pose[0], pose[1]], self.pusher.robot_radius)
+                || self.grid.polygon_collides(&self.outline, obj)
+            {
+                return None;
+            }
+            path.push([pose[0], pose[1]]);
+        }
+        Some((Segment { side: s, path, start, preemptive: true }, self.pusher.object_pose(pose, s)))
+    }
+
+    /// Layers 1 and 2 of the planner from object pose `o` to `target`.
+    fn plan_from(&mut self, o: Pose, target: [f64; 3]) -> Result<Vec<Segment>, PlanError> {
+        self.report.plans += 1;
+        let done = geo::dist([o[0], o[1]], [target[0], target[1]]) <= self.tolerance.0 * 0.5
+            && wrap_angle(o[2] - target[2]).abs() <= self.tolerance.1 * 0.5;
+        if done {
+            return Ok(Vec::new());
+        }
+        let rrt = RrtParams {
+            radius: self.circumradius + self.p.clearance_margin_m,
+            seed: self.rng.gen(),
+            ..RrtParams::default()
+        };
+        let result = rrt_star::plan(&self.grid, [o[0], o[1]], [target[0], target[1]], &rrt).and_then(|path| {
+            let gamma = rrt_star::densify(&path.points, WAYPOINT_SPACING_M);
+            search(&self.grid, &self.pusher, &gamma, o, target, &SearchParams::default())
+        });
+        match result {
+            Ok(plan) => Ok(plan
+                .pushes
+                .iter()
+                .map(|p| {
+                    let n = ((p.path.length() / 0.005).ceil() as usize).max(2);
+                    let path = p.path.poses(n).iter().map(|q| [q[0], q[1]]).collect();
+                    Segment { side: p.side, path, start: p.path.start, preemptive: false }
+                })
+                .collect()),
+            Err(e) => {
+                self.report.plan_failures += 1;
+                Err(e)
+            }
+        }
+    }
+
+    // ------------------------------------------------------------------ phases
+
+    /// S3: a route to a safe pose in front of the next push's side, the object an obstacle.
+    fn start_positioning(&mut self, r: Pose, o: Pose) {
+        let Some(next) = self.plan.pending.front().cloned() else { return self.finish() };
+        let h = next.start[2];
+        let dir = [h.cos(), h.sin()];
+        let safe = [next.start[0] - self.p.safe_distance_m * dir[0], next.start[1] - self.p.safe_distance_m * dir[1]];
+        let pre = [safe[0] - 0.04 * dir[0], safe[1] - 0.04 * dir[1]];
+        let keep_out = geo::transform(&self.outline, o[0], o[1], o[2]);
+        let radius = self.body_radius + self.p.clearance_margin_m;
+        self.phase = Phase::Positioning;
+        if geo::dist([r[0], r[1]], safe) < 0.01 {
+            self.motion = Motion::Turn(h);
+            return;
+        }
+        match route::route(&self.grid, &keep_out, [r[0], r[1]], pre, radius) {
+            Some(mut pts) => {
+                pts.push(safe);
+                self.track(&pts, self.p.travel_speed, false);
+            }
+            None => {
+                self.phase = Phase::Failed;
+                self.detail = format!("no route for the robot to side {} of the object", next.side);
+            }
+        }
+    }
+
+    fn start_approach(&mut self, r: Pose) {
+        let Some(next) = self.plan.pending.front() else { return self.finish() };
+        let h = next.start[2];
+        // 5 mm past the contact pose, so that the bumper does touch.
+        let end = [next.start[0] + 0.005 * h.cos(), next.start[1] + 0.005 * h.sin()];
+        self.phase = Phase::Approach;
+        self.track(&[[r[0], r[1]], end], self.p.approach_speed, false);
+    }
+
+    fn start_push(&mut self) {
+        let Some(seg) = self.plan.pending.pop_front() else { return self.finish() };
+        self.report.pushes += 1;
+        self.phase = Phase::Pushing;
+        self.lost = 0;
+        let path = seg.path.clone();
+        self.current = Some(seg);
+        self.track(&path, self.p.push_speed, false);
+    }
+
+    fn start_back_off(&mut self, r: Pose) {
+        let back = [r[0] - self.p.safe_distance_m * r[2].cos(), r[1] - self.p.safe_distance_m * r[2].sin()];
+        self.phase = Phase::BackOff;
+        self.track(&[[r[0], r[1]], back], self.p.travel_speed, true);
+    }
+
+    fn finish(&mut self) {
+        self.phase = Phase::Done;
+        self.motion = Motion::Hold;
+        self.update_report();
+    }
+
+    /// The FSM's transitions at the end of a motion (Algorithm 4).
+    fn next(&mut self, r: Pose, o: Pose, target: [f64; 3]) {
+        match (self.phase, &self.motion) {
+            (Phase::Positioning, Motion::Track { .. }) => {
+                let h = self.plan.pending.front().map_or(r[2], |s| s.start[2]);
+                self.motion = Motion::Turn(h);
+            }
+            (Phase::Positioning, _) => self.start_approach(r),
+            (Phase::Approach, _) => self.start_push(),
+            (Phase::Pushing, _) => {
+                let side = self.current.as_ref().map_or(0, |s| s.side);
+                match self.plan.after_push(side) {
+                    AfterPush::PushOn => self.start_push(),
+                    AfterPush::ChangeSide => {
+                        self.report.side_changes += 1;
+                        self.start_back_off(r);
+                    }
+                    AfterPush::Finish => self.start_back_off(r),
+                }
+            }
+            (Phase::BackOff, _) => {
+                if !self.plan.pending.is_empty() {
+                    self.start_positioning(r, o);
+                    return;
+                }
+                let missed = geo::dist([o[0], o[1]], [target[0], target[1]]) > self.tolerance.0
+                    || wrap_angle(o[2] - target[2]).abs() > self.tolerance.1;
+                if missed && self.corrections_left > 0 {
+                    self.corrections_left -= 1;
+                    self.phase = Phase::Planning;
+                    self.motion = Motion::Hold;
+                } else {
+                    self.finish();
+                }
+            }
+            _ => {}
+        }
+        self.update_report();
+    }
+
+    // ------------------------------------------------------------------ motion
+
+    fn track(&mut self, path: &[P2], speed: f64, reverse: bool) {
+        let mut pts: Vec<P2> = Vec::with_capacity(path.len());
+        for p in path {
+            if pts.last().is_none_or(|q: &P2| geo::dist(*q, *p) > 1e-6) {
+                pts.push(*p);
+            }
+        }
+        if pts.len() < 2 {
+            self.motion = Motion::Hold;
+            return;
+        }
+        let traj = Trajectory::along(&pts, speed, 0.1, self.dt, reverse);
+        self.mpc.reset();
+        // Turn first towards the direction the trajectory starts in, unless pushing.
+        let h0 = traj.points[0].theta;
+        self.motion = Motion::Track { traj, t: 0.0 };
+        if self.phase == Phase::Positioning {
+            self.pending_turn(h0);
+        }
+    }
+
+    /// Before a positioning route: a turn in place to its initial heading, then the route.
+    fn pending_turn(&mut self, heading: f64) {
+        if let Motion::Track { traj, .. } = &self.motion {
+            self.pre_turn = Some((heading, traj.clone()));
+            self.motion = Motion::Turn(heading);
+        }
+    }
+
+    fn drive_motion(&mut self, r: Pose, o: Pose) -> (f64, f64) {
+        match &mut self.motion {
+            Motion::Hold => (0.0, 0.0),
+            Motion::Turn(h) => {
+                let err = wrap_angle(*h - r[2]);
+                let w_max = self.drive.max_speed() / (self.drive.axle_length / 2.0) * 0.5;
+                (0.0, (3.0 * err).clamp(-w_max, w_max))
+            }
+            Motion::Track { traj, t } => {
+                let state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
+                let traj = traj.clone();
+                let time = *t;
+                *t += self.dt;
+                let push = self.push_constraint(r, o);
+                self.collect_obstacles(r, o);
+                let out = self.mpc.step(&state, &traj, time, push, &self.obstacles);
+                self.report.mpc_steps += 1;
+                if !out.solved {
+                    self.report.mpc_failures += 1;
+                }
+                self.solve_ms.push(out.solve_time_s * 1e3);
+                if self.phase == Phase::Pushing {
+                    self.watch_contact(r, o);
+                }
+                (out.v, out.omega)
+            }
+        }
+    }
+
+    fn motion_finished(&mut self, r: Pose) -> bool {
+        match &self.motion {
+            Motion::Hold => true,
+            Motion::Turn(h) => {
+                if wrap_angle(*h - r[2]).abs() < 0.03 {
+                    if let Some((_, traj)) = self.pre_turn.take() {
+                        self.mpc.reset();
+                        self.motion = Motion::Track { traj, t: 0.0 };
+                        return false;
+                    }
+                    return true;
+                }
+                false
+            }
+            Motion::Track { traj, t } => {
+                let end = traj.end();
+                let close = geo::dist([r[0], r[1]], [end.x, end.y]) < 0.01;
+                *t >= traj.duration() + 0.5 && (close || *t >= traj.duration() + 4.0)
+            }
+        }
+    }
+
+    /// (2.57) while pushing: r_lim± of the side and the object's lateral offset in the
+    /// robot's frame, measured now, relative to the planned contact.
+    fn push_constraint(&self, r: Pose, o: Pose) -> Option<PushConstraint> {
+        if self.phase != Phase::Pushing {
+            return None;
+        }
+        let seg = self.current.as_ref()?;
+        let lim = self.pusher.sides[seg.side].limits;
+        let y_in = |robot: Pose| -(robot[2].sin()) * (o[0] - robot[0]) + robot[2].cos() * (o[1] - robot[1]);
+        let nominal = y_in(self.pusher.robot_pose(o, seg.side));
+        Some(PushConstraint { r_plus: lim.plus, r_minus: lim.minus, y_or: y_in(r) - nominal })
+    }
+
+    /// Disc obstacles for the MPC (2.58): occupied cells near the robot, and the object
+    /// while positioning.
+    fn collect_obstacles(&mut self, r: Pose, o: Pose) {
+        self.obstacles.clear();
+        let cell_r = self.grid.resolution * std::f64::consts::FRAC_1_SQRT_2 + self.body_radius + 0.005;
+        for c in &self.cells {
+            if geo::dist(*c, [r[0], r[1]]) < 0.3 {
+                self.obstacles.push(DiscObstacle { center: *c, radius: cell_r });
+            }
+        }
+        if self.phase == Phase::Positioning {
+            let radius = self.circumradius + self.body_radius + 0.005;
+            self.obstacles.push(DiscObstacle { center: [o[0], o[1]], radius });
+        }
+    }
+
+    /// Lost contact: the object is not where the robot's pose says; re-plan from where
+    /// it is.
+    fn watch_contact(&mut self, r: Pose, o: Pose) {
+        let Some(seg) = &self.current else { return };
+        let expect = self.pusher.object_pose(r, seg.side);
+        let off = geo::dist([expect[0], expect[1]], [o[0], o[1]]) > LOST_DISTANCE_M
+            || wrap_angle(expect[2] - o[2]).abs() > LOST_ANGLE_RAD;
+        self.lost = if off { self.lost + 1 } else { 0 };
+        if self.lost >= LOST_TICKS {
+            self.report.replans += 1;
+            self.plan.pending.clear();
+            self.phase = Phase::Planning;
+            self.motion = Motion::Hold;
+        }
+    }
+
+    fn update_report(&mut self) {
+        if self.solve_ms.is_empty() {
+            return;
+        }
+        let mut v = self.solve_ms.clone();
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        self.report.mpc_solve_median_ms = q(0.5);
+        self.report.mpc_solve_p99_ms = q(0.99);
+        self.report.mpc_solve_max_ms = *v.last().unwrap();
+    }
+}
+
+impl Solo {
+    /// The plan the behaviour would make from object pose `o` (for inspection).
+    pub fn debug_plan(&mut self, o: Pose, target: [f64; 3]) -> Vec<Segment> {
+        self.plan_with_recovery(o, target).unwrap_or_default()
+    }
+}
