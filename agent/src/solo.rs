@@ -103,7 +103,11 @@ impl Solo {
         let mu_contact = p.model_contact_friction.unwrap_or(o.contact_friction.min(sc.robot_model.contact_friction));
         let ls = LimitSurface::of_footprint(&outline, o.mass, mu_floor);
         let body_radius = sc.robot_model.body_radius;
-        let pusher = Pusher::new(&outline, &ls, width, offset, mu_contact, body_radius + p.clearance_margin_m);
+        let mut pusher = Pusher::new(&outline, &ls, width, offset, mu_contact, body_radius + p.clearance_margin_m);
+        for side in &mut pusher.sides {
+            side.limits.plus *= p.limit_margin;
+            side.limits.minus *= p.limit_margin;
+        }
         let polys: Vec<Vec<P2>> = sc.obstacles.iter().map(|ob| ob.outline()).collect();
         let grid = OccupancyGrid::from_polygons(sc.arena.x, sc.arena.y, p.grid_resolution_m, &polys, sc.arena.walls);
         let cells = grid.occupied_centres();

@@ -298,6 +298,25 @@ pub struct ObjectSpec {
     pub contact_friction: f64,
     #[serde(default = "default_object_height")]
     pub height: f64,
+    /// How the plant models the floor under the object.
+    #[serde(default)]
+    pub support: Support,
+}
+
+/// The plant's model of an object's floor friction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Support {
+    /// A hidden square foot in rapier's contact solver: isotropic μ m g and a largest
+    /// torque μ m g c, but force and torque limited independently (a cylinder-shaped
+    /// limit surface), so a push off the centre slides the object without turning it
+    /// until the torque alone exceeds μ m g c.
+    #[default]
+    Foot,
+    /// Coulomb friction distributed over the footprint: 64 support points of uniform
+    /// pressure, each with its own bounded friction force against its own slip, so that
+    /// force and torque are coupled as on a real floor (thesis §2.1, the limit surface).
+    Distributed,
 }
 
 fn default_contact_friction() -> f64 {
@@ -448,6 +467,9 @@ pub struct PushParams {
     pub model_floor_friction: Option<f64>,
     /// Bumper–object friction the controller assumes (None: the object's contact friction).
     pub model_contact_friction: Option<f64>,
+    /// The planner and the MPC use r_lim± times this (≥ 1): pushes planned right at the
+    /// stable-pushing limit slide as soon as tracking errs a little.
+    pub limit_margin: f64,
     /// Horizon of the LTV MPC, steps of `time.tick_s`.
     pub mpc_horizon: usize,
     /// Occupancy grid cell, m.
@@ -470,6 +492,7 @@ impl Default for PushParams {
             safe_distance_m: 0.06,
             model_floor_friction: None,
             model_contact_friction: None,
+            limit_margin: 1.5,
             mpc_horizon: 15,
             grid_resolution_m: 0.02,
             clearance_margin_m: 0.01,
@@ -1000,6 +1023,9 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
     positive(cx, &csp, "controller.push.safe_distance_m", pp.safe_distance_m)?;
     positive(cx, &csp, "controller.push.grid_resolution_m", pp.grid_resolution_m)?;
     non_negative(cx, &csp, "controller.push.clearance_margin_m", pp.clearance_margin_m)?;
+    if pp.limit_margin < 1.0 {
+        return cx.err(Some(csp), "controller.push.limit_margin", "must be at least 1");
+    }
     if pp.mpc_horizon < 2 {
         return cx.err(Some(csp), "controller.push.mpc_horizon", "must be at least 2");
     }

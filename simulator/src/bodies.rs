@@ -7,7 +7,7 @@
 
 use mechanics::geometry as geo;
 use mechanics::P2;
-use protocol::scenario::{Bumper, ObjectSpec, Obstacle, RobotModel, Scenario};
+use protocol::scenario::{Bumper, ObjectSpec, Obstacle, RobotModel, Scenario, Support};
 use rapier3d_f64::prelude::*;
 use std::f64::consts::FRAC_PI_2;
 
@@ -175,12 +175,48 @@ pub fn object(world: &mut PhysicsWorld, o: &ObjectSpec) -> RigidBodyHandle {
     // centre, so the largest friction torque is μ m g c, as for uniform pressure.
     let c = mechanics::friction::mean_support_distance(&outline);
     let half = c / std::f64::consts::SQRT_2;
+    // With distributed support the plant applies the floor friction itself
+    // (`support_points`): the foot only carries the weight, frictionless.
+    let mu = match o.support {
+        Support::Foot => o.floor_friction,
+        Support::Distributed => 0.0,
+    };
     let foot = ColliderBuilder::cuboid(half, half, FOOT_RADIUS)
         .translation(Vector::new(0.0, 0.0, FOOT_RADIUS))
         .density(0.0)
-        .friction(o.floor_friction)
+        .friction(mu)
         .friction_combine_rule(CoefficientCombineRule::Multiply)
         .collision_groups(groups(FEET_GROUP, GROUND));
     world.colliders.insert_with_parent(foot, h, &mut world.bodies);
     h
+}
+
+/// Support points of an object with distributed floor friction: the centres of the
+/// cells of a 16 × 16 grid over its bounding box that fall inside the outline, relative
+/// to the centre of mass (the outline's centroid), each carrying an equal share of the
+/// weight.
+pub fn support_points(o: &ObjectSpec) -> Vec<P2> {
+    let outline = o.shape.outline();
+    let c = geo::centroid(&outline);
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &outline {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let n = 16;
+    let mut pts = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let p = [
+                lo[0] + (i as f64 + 0.5) / n as f64 * (hi[0] - lo[0]),
+                lo[1] + (j as f64 + 0.5) / n as f64 * (hi[1] - lo[1]),
+            ];
+            if geo::contains(&outline, p) {
+                pts.push([p[0] - c[0], p[1] - c[1]]);
+            }
+        }
+    }
+    pts
 }

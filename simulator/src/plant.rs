@@ -14,11 +14,22 @@ struct RobotBody {
     cmd: [f64; 2],
 }
 
+/// Floor friction spread over an object's footprint (`Support::Distributed`): every
+/// support point is a friction element like a tyre with its rim at rest.
+struct Support {
+    points: Vec<[f64; 2]>,
+    elements: Vec<Wheel>,
+    params: TyreParams,
+}
+
 /// The physical plant of a scenario.
 pub struct Plant {
     world: PhysicsWorld,
     robots: Vec<RobotBody>,
     objects: Vec<RigidBodyHandle>,
+    supports: Vec<Option<Support>>,
+    /// Test forces on objects, re-applied every substep.
+    external: Vec<[f64; 2]>,
     tyre: TyreParams,
     half_axle: f64,
     wheel_radius: f64,
@@ -57,12 +68,25 @@ impl Plant {
         // Model mismatch: the plant's floor friction is off the nominal by a seeded factor.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(sc.seed ^ 0x5eed_f10e);
         let m = sc.noise.friction_mismatch;
-        let objects = sc
+        let specs: Vec<ObjectSpec> = sc
             .objects
             .iter()
             .map(|o| {
                 let factor = if m > 0.0 { 1.0 + rng.gen_range(-m..=m) } else { 1.0 };
-                bodies::object(&mut world, &ObjectSpec { floor_friction: o.floor_friction * factor, ..o.clone() })
+                ObjectSpec { floor_friction: o.floor_friction * factor, ..o.clone() }
+            })
+            .collect();
+        let objects = specs.iter().map(|o| bodies::object(&mut world, o)).collect();
+        let supports = specs
+            .iter()
+            .map(|o| {
+                (o.support == protocol::scenario::Support::Distributed).then(|| {
+                    let points = bodies::support_points(o);
+                    let share = o.mass / points.len() as f64;
+                    // TyreParams are per wheel of a two-wheeled body: pass twice the share.
+                    let params = TyreParams::new(2.0 * share, o.floor_friction, GRAVITY, sc.time.physics_dt_s);
+                    Support { elements: vec![Wheel::default(); points.len()], points, params }
+                })
             })
             .collect();
         let m = &sc.robot_model;
@@ -70,6 +94,8 @@ impl Plant {
             world,
             robots,
             objects,
+            supports,
+            external: vec![[0.0; 2]; sc.objects.len()],
             tyre: TyreParams::new(m.mass, m.wheel_friction, GRAVITY, sc.time.physics_dt_s),
             half_axle: m.axle_length / 2.0,
             wheel_radius: m.wheel_radius,
@@ -108,6 +134,7 @@ impl Plant {
     pub fn step(&mut self) {
         for _ in 0..self.substeps {
             self.apply_traction();
+            self.apply_support_friction();
             self.world.step();
         }
         self.tick += 1;
@@ -129,6 +156,28 @@ impl Plant {
                 let rim = self.wheel_radius * r.cmd[k];
                 let slip = [v.x - rim * fwd[0], v.y - rim * fwd[1]];
                 let f = r.wheels[k].force(slip, &self.tyre, self.dt);
+                rb.add_force_at_point(Vector::new(f[0], f[1], 0.0), at, true);
+            }
+        }
+    }
+
+    /// Distributed floor friction: each support point's friction opposes its own slip,
+    /// bounded by μ times its share of the weight (Coulomb friction over the footprint).
+    fn apply_support_friction(&mut self) {
+        for (k, sup) in self.supports.iter_mut().enumerate() {
+            let Some(sup) = sup else { continue };
+            let rb = &mut self.world.bodies[self.objects[k]];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            let ext = self.external[k];
+            rb.add_force(Vector::new(ext[0], ext[1], 0.0), true);
+            let pos = rb.translation();
+            let th = bodies::yaw(rb.rotation());
+            let (s, c) = th.sin_cos();
+            for (p, e) in sup.points.iter().zip(sup.elements.iter_mut()) {
+                let at = Vector::new(pos.x + c * p[0] - s * p[1], pos.y + s * p[0] + c * p[1], 0.0);
+                let v = rb.velocity_at_point(at);
+                let f = e.force([v.x, v.y], &sup.params, self.dt);
                 rb.add_force_at_point(Vector::new(f[0], f[1], 0.0), at, true);
             }
         }
@@ -177,6 +226,7 @@ impl Plant {
 
     /// Applies a constant planar force at an object's centre for the coming ticks.
     pub fn push_object(&mut self, object: usize, fx: f64, fy: f64) {
+        self.external[object] = [fx, fy];
         let rb = &mut self.world.bodies[self.objects[object]];
         rb.reset_forces(false);
         rb.add_force(Vector::new(fx, fy, 0.0), true);

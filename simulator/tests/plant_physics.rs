@@ -209,3 +209,75 @@ fn the_flat_bumper_makes_the_contact() {
         assert!((x - (0.2 - reach)).abs() < 0.003, "{bumper}: stopped at {x}, expected {}", 0.2 - reach);
     }
 }
+
+/// Stable pushing in the plant (thesis §2.1.1): a robot with a flat bumper in line
+/// contact with a box, turning at radius R, carries the box round with it when R is
+/// beyond the stable-pushing limit and loses the line contact well inside it. Returns
+/// the box's rotation relative to the robot after 0.2 m of travel.
+fn relative_turn(radius: f64) -> f64 {
+    let sc = scenario(
+        "[robot_model]\nbumper = { kind = \"flat\", width = 0.07, offset = 0.05, thickness = 0.01 }\ncontact_friction = 0.5\n\
+         [[robots]]\npose = [0.0, 0.0, 0.0]\ngoal = [0.5, 0.0]\n\
+         [[objects]]\nshape = { kind = \"rectangle\", width = 0.09, height = 0.09 }\npose = [0.112, 0.0, 0.0]\nmass = 0.05\nfloor_friction = 0.3\ncontact_friction = 0.5\nsupport = \"distributed\"\n",
+    );
+    let mut p = Plant::new(&sc);
+    let drive = sc.robot_model.diff_drive();
+    let v = 0.03;
+    // Close the 1.7 cm gap straight, then turn.
+    let (l, r) = drive.wheels(v, 0.0);
+    for _ in 0..(1.0 / sc.time.tick_s) as usize {
+        p.set_command(0, l, r);
+        p.step();
+    }
+    let f = p.frame();
+    let start = mechanics::kinematics::wrap_angle(f.objects[0].pose.theta - f.robots[0].pose.theta);
+    let (l, r) = drive.wheels(v, v / radius);
+    let steps = (0.2 / v / sc.time.tick_s) as usize;
+    for _ in 0..steps {
+        p.set_command(0, l, r);
+        p.step();
+    }
+    let f = p.frame();
+    mechanics::kinematics::wrap_angle(f.objects[0].pose.theta - f.robots[0].pose.theta - start)
+}
+
+#[test]
+fn stable_pushing_turns_the_box_with_the_robot() {
+    // r_lim = (a + d)/μ = (0.045 + 0.05)/0.5 = 0.19 m for this pair (mechanics::stable_push).
+    // Measured while writing this: 0.000 rad at R = 1, 0.5, 0.3, −0.3; −0.21 at 0.2;
+    // −2.08 at 0.1 (the box left behind).
+    for r in [1.0, 0.5, 0.3, -0.3] {
+        let rel = relative_turn(r);
+        assert!(rel.abs() < 0.02, "R = {r}: the box turned {rel} rad relative to the robot");
+    }
+    let rel = relative_turn(0.1);
+    assert!(rel.abs() > 0.5, "R = 0.1 m, half of r_lim, kept the contact ({rel} rad)");
+}
+
+/// Distributed support: sliding friction μ m g and, spinning, the torque μ m g c of
+/// uniform pressure (c the mean distance from the centre).
+#[test]
+fn distributed_support_slides_and_spins_with_coulomb_friction() {
+    let sc = scenario(
+        "[[robots]]\npose = [-2.5, -2.5, 0.0]\ngoal = [-2.5, -2.5]\n[[objects]]\nshape = { kind = \"rectangle\", width = 0.09, height = 0.09 }\npose = [0.0, 0.0, 0.0]\nmass = 0.05\nfloor_friction = 0.3\nsupport = \"distributed\"\n",
+    );
+    let mut p = Plant::new(&sc);
+    p.step();
+    p.set_object_velocity(0, 0.0, 0.0, 20.0);
+    p.step();
+    let w1 = p.frame().objects[0].twist.omega;
+    p.step();
+    let w2 = p.frame().objects[0].twist.omega;
+    let inertia = 0.05 * (0.09f64.powi(2) * 2.0) / 12.0;
+    let torque = inertia * (w1 - w2) / sc.time.tick_s;
+    // Measured 0.00481 N m vs 0.00507: the 16 × 16 support grid and the elements' finite
+    // stiffness give 5 % less.
+    assert!((torque / (0.3 * 0.05 * 9.81 * 0.034433) - 1.0).abs() < 0.07, "torque {torque}");
+    p.set_object_velocity(0, 0.5, 0.0, 0.0);
+    p.step();
+    let v1 = p.frame().objects[0].twist.vx;
+    p.step();
+    let v2 = p.frame().objects[0].twist.vx;
+    let force = 0.05 * (v1 - v2) / sc.time.tick_s;
+    assert!((force / (0.3 * 0.05 * 9.81) - 1.0).abs() < 0.01, "force {force}");
+}
