@@ -87,8 +87,91 @@ pub async fn run(path: &Path, out: &Path, jobs: usize) -> Result<Vec<Row>, Strin
         rows.push(h.await.map_err(|e| e.to_string())?);
     }
     write_csv(&out.join("results.csv"), &rows)?;
+    if let Some(t) = table_2_1(&rows) {
+        std::fs::write(out.join("table-2-1.md"), t).map_err(|e| format!("cannot write table-2-1.md: {e}"))?;
+    }
     box_plot(&out.join("times.svg"), &c.name, &rows).map_err(|e| format!("box plot: {e}"))?;
     Ok(rows)
+}
+
+/// Single-robot pushing figures written to results.csv when a run has them.
+const PUSH_COLUMNS: [&str; 8] = [
+    "final_position_error_m",
+    "final_orientation_error_rad",
+    "pushes",
+    "side_changes",
+    "replans",
+    "planning_time_s",
+    "mpc_solve_median_ms",
+    "mpc_solve_p99_ms",
+];
+
+/// Thesis Table 2.1: per scenario, position error avg, σ, max [m] and orientation error
+/// mean, σ, max [rad] of the real-robot tests (reference values, not our results).
+pub const THESIS_TABLE_2_1: [(&str, [f64; 6]); 9] = [
+    ("ch2-s1", [0.0130, 0.0072, 0.0200, 0.0456, 0.0146, 0.0622]),
+    ("ch2-s2", [0.0269, 0.0274, 0.0585, 0.0698, 0.0435, 0.0985]),
+    ("ch2-s3", [0.0114, 0.0113, 0.0292, 0.0365, 0.0178, 0.0476]),
+    ("ch2-s4", [0.0216, 0.0046, 0.0268, 0.0120, 0.0145, 0.0284]),
+    ("ch2-s5", [0.0313, 0.0028, 0.0333, 0.0090, 0.0050, 0.0126]),
+    ("ch2-s6", [0.0195, 0.0055, 0.0246, 0.0099, 0.0062, 0.0168]),
+    ("ch2-s7", [0.0045, 0.0019, 0.0065, 0.0261, 0.0216, 0.0402]),
+    ("ch2-s8", [0.0193, 0.0086, 0.0254, 0.0461, 0.0149, 0.0566]),
+    ("ch2-s9", [0.0092, 0.0058, 0.0150, 0.0117, 0.0128, 0.0314]),
+];
+
+fn mean_sd_max(v: &[f64]) -> [f64; 3] {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    [m, sd, v.iter().cloned().fold(0.0, f64::max)]
+}
+
+/// Table 2.1 of our runs beside the thesis's: final position and orientation errors
+/// (avg, σ, max) per scenario, over the runs that executed their plan.
+pub fn table_2_1(rows: &[Row]) -> Option<String> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        let has = r.outcome.as_ref().is_ok_and(|o| metric(o, "final_position_error_m").is_some());
+        if has && !names.contains(&r.scenario.as_str()) {
+            names.push(&r.scenario);
+        }
+    }
+    if names.is_empty() {
+        return None;
+    }
+    let mut t = String::from(
+        "| scenario | runs | success | position error avg / σ / max [m] | thesis | orientation error avg / σ / max [rad] | thesis |\n|---|---|---|---|---|---|---|\n",
+    );
+    let (mut all_p, mut all_o) = (Vec::new(), Vec::new());
+    for n in names {
+        let mine: Vec<&RunOutcome> =
+            rows.iter().filter(|r| r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).collect();
+        let ok = mine.iter().filter(|o| o.summary.success).count();
+        let p: Vec<f64> =
+            mine.iter().filter_map(|o| metric(o, "final_position_error_m")).filter(|v| v.is_finite()).collect();
+        let q: Vec<f64> =
+            mine.iter().filter_map(|o| metric(o, "final_orientation_error_rad")).filter(|v| v.is_finite()).collect();
+        all_p.extend(&p);
+        all_o.extend(&q);
+        let (a, b) = (mean_sd_max(&p), mean_sd_max(&q));
+        let th = THESIS_TABLE_2_1.iter().find(|(s, _)| *s == n).map(|(_, v)| *v);
+        let thp = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[0], v[1], v[2]));
+        let tho = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[3], v[4], v[5]));
+        t += &format!(
+            "| {n} | {} | {ok} | {:.4} / {:.4} / {:.4} | {thp} | {:.4} / {:.4} / {:.4} | {tho} |\n",
+            mine.len(),
+            a[0],
+            a[1],
+            a[2],
+            b[0],
+            b[1],
+            b[2]
+        );
+    }
+    let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
+    t += &format!("| all | | | mean {:.4} | mean 0.0174 | mean {:.4} | mean 0.0296 |\n", a[0], b[0]);
+    Some(t)
 }
 
 fn metric(o: &RunOutcome, k: &str) -> Option<f64> {
@@ -100,6 +183,9 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
         rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
     let mut s =
         String::from("scenario,seed,success,reason,sim_time_s,wall_time_s,total_time_s,delta_s,consensus_error_mean_m");
+    for k in PUSH_COLUMNS {
+        s += &format!(",{k}");
+    }
     for i in 1..=targets {
         s += &format!(",target_{i}_s");
     }
@@ -121,11 +207,17 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
                     f(metric(o, "delta_s")),
                     f(metric(o, "consensus_error_mean_m"))
                 );
+                for k in PUSH_COLUMNS {
+                    s += &format!(",{}", metric(o, k).map_or(String::new(), |v| format!("{v:.5}")));
+                }
                 for i in 0..targets {
                     s += &format!(",{}", f(m.targets.get(i).and_then(|t| t.reached_at_s)));
                 }
             }
-            Err(e) => s += &format!("{},{},false,\"error: {}\",,,,,", r.scenario, r.seed, e.replace('"', "'")),
+            Err(e) => {
+                s += &format!("{},{},false,\"error: {}\",,,,,", r.scenario, r.seed, e.replace('"', "'"));
+                s += &",".repeat(PUSH_COLUMNS.len() + targets);
+            }
         }
         s.push('\n');
     }
@@ -214,8 +306,18 @@ pub fn box_plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), Box<dyn st
     Ok(())
 }
 
-/// The console table: per scenario, successes and the median time to every target.
+/// The console table: per scenario, successes and the median time to every target,
+/// then Table 2.1 when the runs are single-robot pushing.
 pub fn table(rows: &[Row]) -> String {
+    let mut t = time_table(rows);
+    if let Some(t21) = table_2_1(rows) {
+        t += "\n";
+        t += &t21;
+    }
+    t
+}
+
+fn time_table(rows: &[Row]) -> String {
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
         if !names.contains(&r.scenario.as_str()) {

@@ -7,6 +7,7 @@ pub mod bench;
 pub mod bus;
 pub mod campaign;
 pub mod launcher;
+pub mod line_tracking;
 pub mod plot;
 pub mod recorder;
 pub mod roles;

@@ -117,6 +117,16 @@ enum Cmd {
     BenchCoverage,
     /// Only the LTV MPC step benchmark.
     BenchMpc,
+    /// The line-tracking check of thesis §2.4.7: in contact with the box, track a line
+    /// that starts beside the robot, with and without the pushing constraint.
+    LineTracking {
+        /// Lateral offset of the line, m.
+        #[arg(long, default_value_t = 0.05)]
+        offset: f64,
+        /// Where to write line-tracking.svg.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+    },
     /// Write the JSON Schemas of every message into a folder.
     Schema { dir: PathBuf },
 }
@@ -263,6 +273,21 @@ fn main() -> ExitCode {
                 println!("coverage step, {n} robots: {:.1} µs", pushswarm::bench::coverage_step_us(n, 400));
             }
             ExitCode::SUCCESS
+        }
+        Cmd::LineTracking { offset, out } => {
+            let runs = pushswarm::line_tracking::all(offset);
+            print!("{}", pushswarm::line_tracking::table(&runs));
+            if let Err(e) = std::fs::create_dir_all(&out) {
+                return fail(e);
+            }
+            let svg = out.join("line-tracking.svg");
+            match pushswarm::line_tracking::svg(&svg, &runs) {
+                Ok(()) => {
+                    println!("figure: {}", svg.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(e),
+            }
         }
         Cmd::BenchMpc => {
             for horizon in [15usize, 30] {

@@ -45,6 +45,22 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
         let pts: Vec<(f64, f64)> = o.outline().iter().map(|p| (p[0], p[1])).collect();
         chart.draw_series(std::iter::once(Polygon::new(pts, grey.mix(0.6).filled())))?;
     }
+    // Planned object paths (thesis Fig. 2.27–2.30: the reference in orange).
+    let orange = RGBColor(255, 140, 0);
+    for r in &tr.references {
+        chart.draw_series(std::iter::once(PathElement::new(
+            r.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(),
+            orange.stroke_width(2),
+        )))?;
+    }
+    if let protocol::scenario::TaskSpec::Push { object, target, .. } = &sc.task {
+        if let Some(o) = sc.objects.get(*object as usize) {
+            let mut pts: Vec<(f64, f64)> =
+                transform(&o.shape.outline(), target[0], target[1], target[2]).iter().map(|p| (p[0], p[1])).collect();
+            pts.push(pts[0]);
+            chart.draw_series(std::iter::once(PathElement::new(pts, BLACK.stroke_width(1))))?;
+        }
+    }
     for (i, o) in sc.objects.iter().enumerate() {
         let out = o.shape.outline();
         let path = thin(tr.objects.get(i).map_or(&[][..], |p| &p[..]));

@@ -24,6 +24,8 @@ pub struct Trajectories {
     pub robots: Vec<Vec<P2>>,
     /// Per object, its pose [x, y, θ] at every frame.
     pub objects: Vec<Vec<[f64; 3]>>,
+    /// Planned object paths announced by pushing behaviours, in order (re-plans too).
+    pub references: Vec<Vec<P2>>,
 }
 
 /// The kinds of message on the bus, by key.
@@ -132,6 +134,7 @@ impl Recorder {
             trajectories: Trajectories {
                 robots: vec![Vec::new(); scenario.robots.len()],
                 objects: vec![Vec::new(); scenario.objects.len()],
+                references: Vec::new(),
             },
             summary: None,
             stats: None,
@@ -226,6 +229,11 @@ impl Recorder {
                 if let Some(s) = self.rejected.decode::<AgentStatus>(key, payload) {
                     if let Some(a) = self.arrived.get_mut(s.robot as usize) {
                         *a = s.state == "arrived";
+                    }
+                    if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
+                        if self.trajectories.references.last() != Some(&plan) {
+                            self.trajectories.references.push(plan);
+                        }
                     }
                 }
             }

@@ -213,6 +213,7 @@ impl Solo {
         match result {
             Ok(segments) if segments.is_empty() => self.finish(),
             Ok(segments) => {
+                self.report.plan = self.object_path(&segments);
                 self.plan.pending = segments.into();
                 self.start_positioning(r, o);
             }
@@ -254,6 +255,21 @@ impl Solo {
             }
         }
         Err(err)
+    }
+
+    /// The object's centre along a plan (every ~1 cm of each push), for plots.
+    fn object_path(&self, segments: &[Segment]) -> Vec<[f64; 2]> {
+        let mut out = Vec::new();
+        for seg in segments {
+            let step = (seg.path.len() / 40).max(1);
+            let pts: Vec<&[f64; 2]> = seg.path.iter().step_by(step).collect();
+            for w in pts.windows(2) {
+                let h = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
+                let o = self.pusher.object_pose([w[0][0], w[0][1], h], seg.side);
+                out.push([o[0], o[1]]);
+            }
+        }
+        out
     }
 
     /// A push of constant curvature κ on side `s` from object pose `o`, if collision-free:

@@ -82,7 +82,7 @@ impl Cubic {
 
     /// Length (2.5) by 8-point Gauss–Legendre on 8 panels.
     pub fn length(&self) -> f64 {
-        let panels = 8;
+        let panels = 3;
         let mut total = 0.0;
         for p in 0..panels {
             let (a, b) = (p as f64 / panels as f64, (p + 1) as f64 / panels as f64);
@@ -153,7 +153,7 @@ pub fn shortest_stable(start: Pose, end: Pose, lim: &CurvatureLimits, samples: u
     let bounds = [(1e-3 * chord, k_max), (1e-3 * chord, k_max)];
     let tols = StopTols { ftol_rel: 1e-6, ..StopTols::default() };
     let mut best: Option<Cubic> = None;
-    for guess in [1.0, 0.5, 2.0, 3.5] {
+    for guess in [1.0, 2.5] {
         let x0 = [guess * chord, guess * chord];
         let x = match minimize(objective, &x0, &bounds, &cons, (), 200, Some(tols.clone())) {
             Ok((_, x, _)) => x,

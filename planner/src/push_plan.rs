@@ -133,6 +133,9 @@ pub struct SearchParams {
     /// first only, the longest push is always tried first and the search dead-ends when
     /// its start pose cannot be reached (seen on the passage test).
     pub waypoints_per_expansion: usize,
+    /// Longest push tried, measured along Γ, m: long pushes through a cluttered map
+    /// rarely pass the sweep check and cost the most SQP solves.
+    pub max_push_m: f64,
     /// Object orientations tried at each intermediate waypoint, as offsets of the pushing
     /// direction from Γ's direction of travel (the thesis uses the direction itself, 0).
     pub heading_offsets: Vec<f64>,
@@ -141,8 +144,9 @@ pub struct SearchParams {
 impl Default for SearchParams {
     fn default() -> Self {
         SearchParams {
-            curvature_samples: 20,
-            max_expansions: 400,
+            curvature_samples: 12,
+            max_expansions: 60,
+            max_push_m: 1.5,
             waypoints_per_expansion: usize::MAX,
             heading_offsets: vec![0.0, -PI / 6.0, PI / 6.0, -PI / 3.0, PI / 3.0],
         }
@@ -232,6 +236,9 @@ pub fn search(
         for i in 0..q.at.max(1) {
             if found >= p.waypoints_per_expansion {
                 break;
+            }
+            if along[q.at] - along[i] > p.max_push_m {
+                continue;
             }
             let mut here = false;
             for (s, v) in (0..pusher.sides.len()).flat_map(|s| (0..variants(i)).map(move |v| (s, v))) {

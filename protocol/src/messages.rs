@@ -235,6 +235,9 @@ pub struct PushReport {
     pub mpc_solve_median_ms: f64,
     pub mpc_solve_p99_ms: f64,
     pub mpc_solve_max_ms: f64,
+    /// The object's planned path (centre positions) of the current plan.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plan: Vec<[f64; 2]>,
 }
 
 /// The simulator's timing report, published once at the end of a run (wall-clock

@@ -468,7 +468,8 @@ pub struct PushParams {
     /// Bumper–object friction the controller assumes (None: the object's contact friction).
     pub model_contact_friction: Option<f64>,
     /// The planner and the MPC use r_lim± times this (≥ 1): pushes planned right at the
-    /// stable-pushing limit slide as soon as tracking errs a little.
+    /// stable-pushing limit slide as soon as tracking errs a little (in the plant the
+    /// contact holds from 1.26 r_lim on; simulator test `stable_pushing_…`).
     pub limit_margin: f64,
     /// Horizon of the LTV MPC, steps of `time.tick_s`.
     pub mpc_horizon: usize,
@@ -492,7 +493,7 @@ impl Default for PushParams {
             safe_distance_m: 0.06,
             model_floor_friction: None,
             model_contact_friction: None,
-            limit_margin: 1.5,
+            limit_margin: 1.3,
             mpc_horizon: 15,
             grid_resolution_m: 0.02,
             clearance_margin_m: 0.01,

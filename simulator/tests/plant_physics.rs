@@ -244,8 +244,8 @@ fn relative_turn(radius: f64) -> f64 {
 #[test]
 fn stable_pushing_turns_the_box_with_the_robot() {
     // r_lim = (a + d)/μ = (0.045 + 0.05)/0.5 = 0.19 m for this pair (mechanics::stable_push).
-    // Measured while writing this: 0.000 rad at R = 1, 0.5, 0.3, −0.3; −0.21 at 0.2;
-    // −2.08 at 0.1 (the box left behind).
+    // Measured while writing this: 0.000 rad at R = 1, 0.5, 0.3, 0.28, 0.26, 0.24, −0.3;
+    // −0.065 at 0.22, −0.21 at 0.2; −2.08 at 0.1 (the box left behind).
     for r in [1.0, 0.5, 0.3, -0.3] {
         let rel = relative_turn(r);
         assert!(rel.abs() < 0.02, "R = {r}: the box turned {rel} rad relative to the robot");
