@@ -18,6 +18,7 @@ fn frame(seq: u64) -> Vec<u8> {
             pose: protocol::Pose2::new(0.1, 0.2, 0.3),
             twist: Default::default(),
             beacon: None,
+            phase: None,
         }],
         objects: vec![],
     };
