@@ -443,7 +443,13 @@ mod tests {
             robots: poses
                 .iter()
                 .enumerate()
-                .map(|(i, p)| RobotState { id: i as u32, pose: *p, twist: Twist2::default(), beacon: None, phase: None })
+                .map(|(i, p)| RobotState {
+                    id: i as u32,
+                    pose: *p,
+                    twist: Twist2::default(),
+                    beacon: None,
+                    phase: None,
+                })
                 .collect(),
             objects: vec![],
         }

@@ -264,7 +264,15 @@ mod tests {
 
     #[test]
     fn command_and_task_round_trip() {
-        let c = WheelCommand { seq: 9, time_s: 0.45, robot: 4, left_rad_s: 1.25, right_rad_s: -6.0, beacon: None, phase: None };
+        let c = WheelCommand {
+            seq: 9,
+            time_s: 0.45,
+            robot: 4,
+            left_rad_s: 1.25,
+            right_rad_s: -6.0,
+            beacon: None,
+            phase: None,
+        };
         assert_eq!(decode::<WheelCommand>(&encode(&c)).unwrap(), c);
         let t = Task {
             seq: 1,
@@ -309,8 +317,15 @@ mod tests {
         let mut f = frame();
         f.time_s = -1.0;
         assert!(f.validate().is_err());
-        let c =
-            WheelCommand { seq: 0, time_s: 0.0, robot: 0, left_rad_s: f64::INFINITY, right_rad_s: 0.0, beacon: None, phase: None };
+        let c = WheelCommand {
+            seq: 0,
+            time_s: 0.0,
+            robot: 0,
+            left_rad_s: f64::INFINITY,
+            right_rad_s: 0.0,
+            beacon: None,
+            phase: None,
+        };
         assert!(c.validate().is_err());
     }
 }

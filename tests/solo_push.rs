@@ -1,0 +1,29 @@
+//! Thesis chapter 2 end to end, in one process: the e-puck plans, positions, approaches
+//! and pushes the 9 cm box through the narrow passage of Environment 1 to scenario 1's
+//! target (1.3, 0.75, 0), under pose noise and a floor-friction mismatch.
+
+use pushswarm::{run, RunOptions};
+use std::path::Path;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_robot_pushes_the_box_through_the_passage() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch2-s1.toml");
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run(RunOptions { scenario: p, out: Some(tmp.path().join("out")), in_process: true, ..Default::default() })
+        .await
+        .unwrap();
+    assert!(o.summary.success, "{:?}", o.summary);
+    let m = &o.summary.metrics;
+    let pos = m["final_position_error_m"].as_f64().unwrap();
+    let rot = m["final_orientation_error_rad"].as_f64().unwrap();
+    // The scenario's tolerance is 5 cm and 0.15 rad; thesis scenario 1: 1.3 cm, 0.046 rad.
+    assert!(pos < 0.02 && rot < 0.06, "ended {pos} m and {rot} rad from the target");
+    assert!(m["pushes"].as_f64().unwrap() >= 1.0 && m["mpc_steps"].as_f64().unwrap() > 100.0);
+    // The FSM's phases went into the recording: it positioned, approached and pushed.
+    let statuses = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "robot/0/status").unwrap();
+    let states: Vec<String> =
+        statuses.iter().map(|b| serde_json::from_slice::<protocol::AgentStatus>(b).unwrap().state).collect();
+    for phase in ["positioning", "approach", "pushing", "done"] {
+        assert!(states.iter().any(|s| s.starts_with(phase)), "no {phase} in {states:?}");
+    }
+}
