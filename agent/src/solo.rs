@@ -186,7 +186,8 @@ impl Solo {
                 vw
             }
         };
-        let wheels = self.to_wheels(if matches!(self.phase, Phase::Done | Phase::Failed) { (0.0, 0.0) } else { vw });
+        let wheels =
+            self.command_wheels(if matches!(self.phase, Phase::Done | Phase::Failed) { (0.0, 0.0) } else { vw });
         self.output(wheels, distance)
     }
 
@@ -195,7 +196,7 @@ impl Solo {
     }
 
     /// Wheel speeds for (v, ω), saturated and quantised; remembers what was commanded.
-    fn to_wheels(&mut self, (v, w): (f64, f64)) -> (f64, f64) {
+    fn command_wheels(&mut self, (v, w): (f64, f64)) -> (f64, f64) {
         let (l, r) = self.drive.wheels(v, w);
         let (l, r) = self.drive.saturate(l, r);
         let (l, r) = (quantize(l, self.steps_per_rev), quantize(r, self.steps_per_rev));
