@@ -468,14 +468,14 @@ impl Solo {
                 let w_max = self.drive.max_speed() / (self.drive.axle_length / 2.0) * 0.5;
                 (0.0, (3.0 * err).clamp(-w_max, w_max))
             }
-            Motion::Track { traj, t } => {
+            Motion::Track { t, .. } => {
                 let state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
-                let traj = traj.clone();
                 let time = *t;
                 *t += self.dt;
                 let push = self.push_constraint(r, o);
                 self.collect_obstacles(r, o);
-                let out = self.mpc.step(&state, &traj, time, push, &self.obstacles);
+                let Motion::Track { traj, .. } = &self.motion else { unreachable!() };
+                let out = self.mpc.step(&state, traj, time, push, &self.obstacles);
                 self.report.mpc_steps += 1;
                 if !out.solved {
                     self.report.mpc_failures += 1;
