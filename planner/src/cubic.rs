@@ -152,9 +152,34 @@ pub fn shortest_stable(start: Pose, end: Pose, lim: &CurvatureLimits, samples: u
         .collect();
     let bounds = [(1e-3 * chord, k_max), (1e-3 * chord, k_max)];
     let tols = StopTols { ftol_rel: 1e-6, ..StopTols::default() };
+    // Screen a coarse grid of (k_i, k_f): when every point bends more than twice the
+    // limit somewhere, no SQP is run (most candidate pushes of a search end here); else
+    // the SQP starts from the least violating point and from the chord.
+    let violation = |k: [f64; 2]| {
+        let c = make(&k);
+        (0..=samples)
+            .map(|q| {
+                let kappa = c.curvature(q as f64 / samples as f64);
+                (kappa * lim.plus).max(kappa * lim.minus) - 1.0
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let grid = [0.5, 1.0, 1.5, 2.5, 4.0];
+    let (mut least, mut start) = (f64::INFINITY, [chord, chord]);
+    for a in grid {
+        for b in grid {
+            let k = [a * chord, b * chord];
+            let v = violation(k);
+            if v < least {
+                (least, start) = (v, k);
+            }
+        }
+    }
+    if least > 1.0 {
+        return None;
+    }
     let mut best: Option<Cubic> = None;
-    for guess in [1.0, 2.5] {
-        let x0 = [guess * chord, guess * chord];
+    for x0 in [start, [chord, chord]] {
         let x = match minimize(objective, &x0, &bounds, &cons, (), 200, Some(tols.clone())) {
             Ok((_, x, _)) => x,
             Err((_, x, _)) => x, // keep what it reached: the post-check decides
