@@ -85,7 +85,18 @@ impl Agent {
                 match self.solo.as_mut() {
                     Some(s) => {
                         let out = s.step(frame, *target);
-                        phase = Some(out.phase.as_str().to_string());
+                        // A failure carries its reason, so the coordinator reports it in
+                        // step with the frame (the wire allows 64 bytes).
+                        phase = Some(match out.phase {
+                            supervisor::Phase::Failed => {
+                                let mut p = format!("failed: {}", s.detail);
+                                while p.len() > 64 {
+                                    p.pop();
+                                }
+                                p
+                            }
+                            ph => ph.as_str().to_string(),
+                        });
                         report = Some(s.report.clone());
                         detail.clone_from(&s.detail);
                         (out.wheels, "solo", out.phase.as_str(), out.distance)

@@ -104,6 +104,7 @@ impl Solo {
         let ls = LimitSurface::of_footprint(&outline, o.mass, mu_floor);
         let body_radius = sc.robot_model.body_radius;
         let mut pusher = Pusher::new(&outline, &ls, width, offset, mu_contact, body_radius + p.clearance_margin_m);
+        pusher.approach_m = p.safe_distance_m;
         for side in &mut pusher.sides {
             side.limits.plus *= p.limit_margin;
             side.limits.minus *= p.limit_margin;
@@ -220,7 +221,7 @@ impl Solo {
             }
             Err(e) => {
                 self.phase = Phase::Failed;
-                self.detail = format!("planning failed after {} preemptive tries: {e}", self.p.preemptive_tries);
+                self.detail = format!("planner: {e}");
             }
         }
     }
@@ -277,6 +278,13 @@ impl Solo {
     /// the segment and the object's pose at its end (forward integration of the robot).
     fn preemptive_push(&self, o: Pose, s: usize, kappa: f64) -> Option<(Segment, Pose)> {
         let start = self.pusher.robot_pose(o, s);
+        let behind =
+            [start[0] - self.pusher.approach_m * start[2].cos(), start[1] - self.pusher.approach_m * start[2].sin()];
+        if !self.grid.disc_free(behind, self.pusher.robot_radius)
+            || !self.grid.disc_free([start[0], start[1]], self.pusher.robot_radius)
+        {
+            return None; // no room for the robot at that side
+        }
         let n = 30;
         let ds = PREEMPTIVE_LENGTH_M / n as f64;
         let mut pose = start;
@@ -337,11 +345,28 @@ impl Solo {
         let Some(next) = self.plan.pending.front().cloned() else { return self.finish() };
         let h = next.start[2];
         let dir = [h.cos(), h.sin()];
-        let safe = [next.start[0] - self.p.safe_distance_m * dir[0], next.start[1] - self.p.safe_distance_m * dir[1]];
-        let pre = [safe[0] - 0.04 * dir[0], safe[1] - 0.04 * dir[1]];
         let keep_out = geo::transform(&self.outline, o[0], o[1], o[2]);
         let radius = self.body_radius + self.p.clearance_margin_m;
+        // The safe pose backs off from the pushing pose along its heading; near a wall it
+        // backs off less (the pushing pose itself is clear: the planner checked it).
+        let back = |d: f64| [next.start[0] - d * dir[0], next.start[1] - d * dir[1]];
+        let mut d = self.p.safe_distance_m + 0.04;
+        while d >= 0.01 && !route::disc_clear(&self.grid, &keep_out, back(d), radius) {
+            d -= 0.01;
+        }
         self.phase = Phase::Positioning;
+        if d < 0.01 {
+            // No room to stand off (a wall or an obstacle right behind the side): turn to
+            // face the side and approach from where the robot is, if it is close.
+            if geo::dist([r[0], r[1]], [next.start[0], next.start[1]]) < 0.15 {
+                self.motion = Motion::Turn(h);
+            } else {
+                self.phase = Phase::Failed;
+                self.detail = format!("no room to position at side {}", next.side);
+            }
+            return;
+        }
+        let (safe, pre) = (back((d - 0.04).max(d * 0.5)), back(d));
         if geo::dist([r[0], r[1]], safe) < 0.01 {
             self.motion = Motion::Turn(h);
             return;
@@ -353,7 +378,7 @@ impl Solo {
             }
             None => {
                 self.phase = Phase::Failed;
-                self.detail = format!("no route for the robot to side {} of the object", next.side);
+                self.detail = format!("no route to side {} ({:.2}, {:.2})", next.side, pre[0], pre[1]);
             }
         }
     }

@@ -18,9 +18,8 @@ pub struct Coordinator {
     current: TaskKind,
     version: u64,
     consensus_error: Vec<f64>,
-    /// The pushing robot's latest report and state text (single-robot pushing).
+    /// The pushing robot's latest report (single-robot pushing).
     report: Option<PushReport>,
-    last_state: String,
 }
 
 /// What the coordinator publishes after frame k.
@@ -55,7 +54,6 @@ impl Coordinator {
             version: 1,
             consensus_error: Vec::new(),
             report: None,
-            last_state: String::new(),
         };
         c.current = c.kind(0);
         c
@@ -111,7 +109,6 @@ impl Coordinator {
                 if status.report.is_some() {
                     self.report.clone_from(&status.report);
                 }
-                self.last_state.clone_from(&status.state);
             }
         }
     }
@@ -306,8 +303,8 @@ impl Coordinator {
         let TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = self.sc.task.clone() else {
             unreachable!("push scenario")
         };
-        let phase = frame.robot(robot).and_then(|r| r.phase.clone());
-        let (done, failed) = (phase.as_deref() == Some("done"), phase.as_deref() == Some("failed"));
+        let phase = frame.robot(robot).and_then(|r| r.phase.clone()).unwrap_or_default();
+        let (done, failed) = (phase == "done", phase.starts_with("failed"));
         if !(done || failed || out_of_time) {
             let kind = self.current.clone();
             return self.advance(frame, kind, None);
@@ -322,7 +319,7 @@ impl Coordinator {
             self.reached[0] = Some(frame.time_s);
         }
         let reason = if failed {
-            format!("the pushing behaviour failed: {}", self.last_state)
+            format!("the pushing behaviour {phase}")
         } else if done && !within {
             format!(
                 "plan executed, but the object ended {pos_err:.3} m and {rot_err:.3} rad from the target \

@@ -38,6 +38,8 @@ pub struct Pusher {
     pub axle_to_bumper: f64,
     /// Radius of the disc that holds the robot's body, m.
     pub robot_radius: f64,
+    /// Free room the robot needs behind a push's start pose, m.
+    pub approach_m: f64,
 }
 
 impl Pusher {
@@ -66,7 +68,7 @@ impl Pusher {
                 })
             })
             .collect();
-        Pusher { outline, sides, axle_to_bumper, robot_radius }
+        Pusher { outline, sides, axle_to_bumper, robot_radius, approach_m: 0.06 }
     }
 
     /// The robot's pose in pushing contact on side `s` of the object at `obj`.
@@ -91,8 +93,15 @@ impl Pusher {
     }
 
     /// Whether the robot and the object, moving together along `path`, stay clear of the
-    /// map (checked every 1 cm of the robot's path).
+    /// map (checked every 1 cm of the robot's path), and the robot has room to come in:
+    /// `approach_m` behind the start along its heading is free too (the supervisor
+    /// positions there before the approach, §2.5).
     pub fn sweep_is_free(&self, grid: &OccupancyGrid, path: &Cubic, s: usize) -> bool {
+        let st = path.start;
+        let behind = [st[0] - self.approach_m * st[2].cos(), st[1] - self.approach_m * st[2].sin()];
+        if !grid.disc_free(behind, self.robot_radius) {
+            return false;
+        }
         let n = ((path.length() / 0.01).ceil() as usize).max(4);
         path.poses(n).iter().all(|&r| {
             grid.disc_free([r[0], r[1]], self.robot_radius)

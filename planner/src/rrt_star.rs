@@ -70,17 +70,23 @@ pub struct RrtPath {
 
 /// Plan the object's position from `start` to `goal`.
 pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<RrtPath, PlanError> {
-    for (which, q) in [("start", start), ("goal", goal)] {
-        if !grid.disc_free(q, p.radius) {
-            return Err(PlanError::InCollision { which, x: q[0], y: q[1] });
-        }
+    // The start may be closer to an obstacle than the disc allows (an object pushed
+    // along a wall): paths may leave it through its escape zone, within `radius` of it,
+    // where only the cells themselves must be free; the A* layer checks the footprint
+    // exactly. The goal must be clear.
+    if grid.clearance(start) <= 0.0 {
+        return Err(PlanError::InCollision { which: "start", x: start[0], y: start[1] });
     }
-    if !connected(grid, start, goal, p.radius) {
+    if !grid.disc_free(goal, p.radius) {
+        return Err(PlanError::InCollision { which: "goal", x: goal[0], y: goal[1] });
+    }
+    let edge_clearance = |a: P2, b: P2, radius: f64| edge_clearance(grid, a, b, radius, start);
+    if !connected(grid, start, goal, p.radius.min(grid.clearance(start))) {
         return Err(PlanError::Disconnected);
     }
     let cost = |length: f64, clearance: f64| p.lambda_length * length + p.lambda_clearance / clearance.max(1e-6);
     let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
-    let mut nodes = vec![Node { p: start, parent: usize::MAX, length: 0.0, clearance: grid.clearance(start) }];
+    let mut nodes = vec![Node { p: start, parent: usize::MAX, length: 0.0, clearance: f64::INFINITY }];
     let mut children: Vec<Vec<usize>> = vec![Vec::new()];
     let (lo, hi) = (
         grid.origin,
@@ -100,7 +106,7 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
         let from = nodes[near_idx].p;
         let d = dist(from, sample);
         let new = if d > p.step { lerp(from, sample, p.step / d) } else { sample };
-        if edge_clearance(grid, from, new, p.radius).is_none() {
+        if edge_clearance(from, new, p.radius).is_none() {
             continue;
         }
         // Choose the parent among the near nodes by (2.1).
@@ -111,7 +117,7 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
         let mut best_pair = (0.0, 0.0);
         let mut best_c = f64::INFINITY;
         for &k in near.iter().chain(std::iter::once(&near_idx)) {
-            let Some(ec) = edge_clearance(grid, nodes[k].p, new, p.radius) else { continue };
+            let Some(ec) = edge_clearance(nodes[k].p, new, p.radius) else { continue };
             let (l, c) = (nodes[k].length + dist(nodes[k].p, new), nodes[k].clearance.min(ec));
             let cc = cost(l, c);
             if cc < best_c {
@@ -130,7 +136,7 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
             if k == parent || k == 0 {
                 continue;
             }
-            let Some(ec) = edge_clearance(grid, new, nodes[k].p, p.radius) else { continue };
+            let Some(ec) = edge_clearance(new, nodes[k].p, p.radius) else { continue };
             let (l, c) = (nodes[id].length + dist(new, nodes[k].p), nodes[id].clearance.min(ec));
             if cost(l, c) + 1e-12 < cost(nodes[k].length, nodes[k].clearance) && !is_ancestor(&nodes, k, id) {
                 let old = nodes[k].parent;
@@ -139,12 +145,12 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
                 nodes[k].parent = id;
                 nodes[k].length = l;
                 nodes[k].clearance = c;
-                propagate(&mut nodes, &children, grid, k, p.radius);
+                propagate(&mut nodes, &children, &edge_clearance, k, p.radius);
             }
         }
         // Try to reach the goal from the new node; track the best goal connection.
         if dist(new, goal) <= p.step {
-            if let Some(ec) = edge_clearance(grid, new, goal, p.radius) {
+            if let Some(ec) = edge_clearance(new, goal, p.radius) {
                 let c = cost(nodes[id].length + dist(new, goal), nodes[id].clearance.min(ec));
                 if best.is_none_or(|(_, bc)| c < bc) {
                     best = Some((id, c));
@@ -153,7 +159,7 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
         }
         // Costs of the goal connection change with rewiring: re-evaluate the best one.
         if let Some((b, _)) = best {
-            let ec = edge_clearance(grid, nodes[b].p, goal, p.radius).unwrap_or(0.0);
+            let ec = edge_clearance(nodes[b].p, goal, p.radius).unwrap_or(0.0);
             let c = cost(nodes[b].length + dist(nodes[b].p, goal), nodes[b].clearance.min(ec));
             best = Some((b, c));
             if c < last_improvement.1 * (1.0 - p.convergence) {
@@ -172,10 +178,8 @@ pub fn plan(grid: &OccupancyGrid, start: P2, goal: P2, p: &RrtParams) -> Result<
     }
     points.reverse();
     let length = points.windows(2).map(|w| dist(w[0], w[1])).sum();
-    let min_clearance = points
-        .windows(2)
-        .map(|w| edge_clearance(grid, w[0], w[1], p.radius).unwrap_or(0.0))
-        .fold(f64::INFINITY, f64::min);
+    let min_clearance =
+        points.windows(2).map(|w| edge_clearance(w[0], w[1], p.radius).unwrap_or(0.0)).fold(f64::INFINITY, f64::min);
     Ok(RrtPath { points, length, min_clearance, cost: c, iterations: it })
 }
 
@@ -212,11 +216,20 @@ fn nearest(nodes: &[Node], q: P2) -> usize {
 }
 
 /// The smallest clearance along a straight edge, or None if the disc hits the map.
-fn edge_clearance(grid: &OccupancyGrid, a: P2, b: P2, radius: f64) -> Option<f64> {
+/// Within `radius` of `start` (its escape zone) only the cells must be free, and those
+/// samples do not count towards the clearance.
+fn edge_clearance(grid: &OccupancyGrid, a: P2, b: P2, radius: f64, start: P2) -> Option<f64> {
     let n = (dist(a, b) / (grid.resolution * 0.5)).ceil().max(1.0) as usize;
     let mut min = f64::INFINITY;
     for k in 0..=n {
-        let c = grid.clearance(lerp(a, b, k as f64 / n as f64));
+        let q = lerp(a, b, k as f64 / n as f64);
+        let c = grid.clearance(q);
+        if dist(q, start) < radius {
+            if c <= 0.0 {
+                return None;
+            }
+            continue;
+        }
         if c < radius {
             return None;
         }
@@ -236,11 +249,17 @@ fn is_ancestor(nodes: &[Node], a: usize, mut k: usize) -> bool {
 }
 
 /// Recompute (length, clearance) of a rewired node's subtree.
-fn propagate(nodes: &mut [Node], children: &[Vec<usize>], grid: &OccupancyGrid, root: usize, radius: f64) {
+fn propagate(
+    nodes: &mut [Node],
+    children: &[Vec<usize>],
+    edge_clearance: &dyn Fn(P2, P2, f64) -> Option<f64>,
+    root: usize,
+    radius: f64,
+) {
     let mut queue = VecDeque::from(children[root].clone());
     while let Some(k) = queue.pop_front() {
         let par = nodes[k].parent;
-        let ec = edge_clearance(grid, nodes[par].p, nodes[k].p, radius).unwrap_or(0.0);
+        let ec = edge_clearance(nodes[par].p, nodes[k].p, radius).unwrap_or(0.0);
         nodes[k].length = nodes[par].length + dist(nodes[par].p, nodes[k].p);
         nodes[k].clearance = nodes[par].clearance.min(ec);
         queue.extend(children[k].iter().copied());
@@ -299,7 +318,7 @@ mod tests {
         assert!(through, "{:?}", r.points);
         assert!(r.min_clearance >= 0.07);
         for w in r.points.windows(2) {
-            assert!(edge_clearance(&g, w[0], w[1], 0.07).is_some());
+            assert!(edge_clearance(&g, w[0], w[1], 0.07, r.points[0]).is_some());
         }
         // Straight-line lower bound: down-up detour is at least 1.4 + 2 · 0.5.
         assert!(r.length > 1.9 && r.length < 3.2, "{}", r.length);
@@ -312,6 +331,8 @@ mod tests {
         assert_eq!(e, PlanError::Disconnected);
         let e = plan(&g, [0.0, -0.3], [0.7, -0.3], &RrtParams::default()).unwrap_err();
         assert!(matches!(e, PlanError::InCollision { which: "start", .. }));
+        let e = plan(&g, [0.7, -0.3], [0.0, -0.3], &RrtParams::default()).unwrap_err();
+        assert!(matches!(e, PlanError::InCollision { which: "goal", .. }));
     }
 
     #[test]
@@ -321,6 +342,16 @@ mod tests {
         let short = plan(&g, [-0.7, -0.3], [0.7, -0.3], &RrtParams { lambda_clearance: 0.0, ..base.clone() }).unwrap();
         let safe = plan(&g, [-0.7, -0.3], [0.7, -0.3], &RrtParams { lambda_clearance: 0.05, ..base }).unwrap();
         assert!(safe.min_clearance >= short.min_clearance, "{} vs {}", safe.min_clearance, short.min_clearance);
+    }
+
+    #[test]
+    fn an_object_against_a_wall_can_leave_it() {
+        // 4 cm from the bottom wall: closer than the 7 cm disc allows, not in the wall.
+        let g = passage(0.25);
+        let start = [-0.7, -0.46];
+        assert!(!g.disc_free(start, 0.07));
+        let r = plan(&g, start, [0.7, -0.3], &RrtParams::default()).expect("a way out along the escape zone");
+        assert!(r.min_clearance >= 0.07, "{}", r.min_clearance);
     }
 
     #[test]
