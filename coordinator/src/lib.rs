@@ -105,10 +105,8 @@ impl Coordinator {
     /// figures only; completion is judged from the frames.
     pub fn on_status(&mut self, status: &AgentStatus) {
         if let TaskSpec::Push { robot, .. } = &self.sc.task {
-            if status.robot == *robot {
-                if status.report.is_some() {
-                    self.report.clone_from(&status.report);
-                }
+            if status.robot == *robot && status.report.is_some() {
+                self.report.clone_from(&status.report);
             }
         }
     }
