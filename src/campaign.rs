@@ -37,6 +37,32 @@ pub fn load(path: &Path) -> Result<CampaignFile, String> {
     Ok(c)
 }
 
+/// Rebuilds results.csv, the box plot and the tables from the run folders already in
+/// `out` (an interrupted campaign, or new plots): a (scenario, seed) without a
+/// summary.json counts as not run.
+pub fn report(path: &Path, out: &Path) -> Result<Vec<Row>, String> {
+    let c = load(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut rows = Vec::new();
+    for s in &c.scenarios {
+        let sc = protocol::scenario::load(&base.join(s)).map_err(|e| e.to_string())?;
+        for &seed in &c.seeds {
+            let dir = out.join(format!("{}-s{seed}", sc.name));
+            let outcome = std::fs::read(dir.join("summary.json"))
+                .map_err(|_| "not run".to_string())
+                .and_then(|b| serde_json::from_slice(&b).map_err(|e| format!("bad summary.json: {e}")))
+                .map(|summary| RunOutcome { summary, out_dir: dir.clone(), stats: None });
+            rows.push(Row { scenario: sc.name.clone(), seed, outcome });
+        }
+    }
+    write_csv(&out.join("results.csv"), &rows)?;
+    box_plot(&out.join("times.svg"), &c.name, &rows).map_err(|e| format!("box plot: {e}"))?;
+    if let Some(t) = table_2_1(&rows) {
+        std::fs::write(out.join("table-2-1.md"), t).map_err(|e| format!("cannot write table-2-1.md: {e}"))?;
+    }
+    Ok(rows)
+}
+
 /// Runs every (scenario, seed) pair, `jobs` at a time.
 pub async fn run(path: &Path, out: &Path, jobs: usize) -> Result<Vec<Row>, String> {
     let c = load(path)?;
@@ -341,7 +367,9 @@ fn time_table(rows: &[Row]) -> String {
         };
         let times = ok.iter().filter_map(|o| metric(o, "total_time_s")).collect();
         let deltas = ok.iter().filter_map(|o| metric(o, "delta_s")).collect();
-        t += &format!("| {n} | {} | {} | {} | {} |\n", mine.len(), ok.len(), med(times), med(deltas));
+        let done = mine.iter().filter(|r| r.outcome.is_ok()).count();
+        let runs = if done == mine.len() { done.to_string() } else { format!("{done} (of {})", mine.len()) };
+        t += &format!("| {n} | {runs} | {} | {} | {} |\n", ok.len(), med(times), med(deltas));
     }
     t
 }

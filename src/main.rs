@@ -68,6 +68,10 @@ enum Cmd {
         /// Runs at a time.
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// Run nothing: rebuild results.csv, plots and tables from the run folders in
+        /// the output folder (e.g. of an interrupted campaign).
+        #[arg(long)]
+        report_only: bool,
     },
     /// Run the built-in demo scenario.
     Demo {
@@ -253,9 +257,14 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(e),
         },
-        Cmd::Campaign { campaign, out, jobs } => {
+        Cmd::Campaign { campaign, out, jobs, report_only } => {
             let out = out.unwrap_or_else(|| pushswarm::campaign::default_out(&campaign));
-            match runtime().block_on(pushswarm::campaign::run(&campaign, &out, jobs)) {
+            let rows = if report_only {
+                pushswarm::campaign::report(&campaign, &out)
+            } else {
+                runtime().block_on(pushswarm::campaign::run(&campaign, &out, jobs))
+            };
+            match rows {
                 Ok(rows) => {
                     println!("{}", pushswarm::campaign::table(&rows));
                     println!("results: {}/results.csv, {}/times.svg", out.display(), out.display());
