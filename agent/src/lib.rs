@@ -49,6 +49,12 @@ impl Agent {
         }
     }
 
+    /// Whether a step under this task may take long (planning inside the step), so that
+    /// a shell should not run it on a thread its transport needs.
+    pub fn may_think_long(task: &Task) -> bool {
+        matches!(task.kind, TaskKind::Push { .. })
+    }
+
     /// Whether this task needs the coordinator's density for a frame.
     pub fn needs_density(task: &Task) -> bool {
         matches!(task.kind, TaskKind::Swarm { consensus: false, .. })

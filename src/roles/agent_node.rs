@@ -2,7 +2,10 @@
 //!
 //! The behaviour runs inside the frame and task subscribers' callbacks: a frame is
 //! answered on the thread that received it, without a hop through another runtime, which
-//! matters when twenty such processes share two cores.
+//! matters when twenty such processes share two cores. The exception is a behaviour that
+//! may think for seconds in one tick (single-robot pushing plans inside a step): its
+//! frames go to a worker thread, so that Zenoh's own threads never block (a blocked
+//! callback let sessions' transports close while a plan was computed).
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
@@ -17,7 +20,9 @@ use zenoh::{Session, Wait};
 pub const STATUS_EVERY: u64 = 10;
 
 struct State {
-    agent: Agent,
+    agent: Arc<Mutex<Agent>>,
+    /// The worker thread for slow steps, fed (frame, task, rejected count).
+    slow: std::sync::mpsc::Sender<(WorldFrame, Task, u64)>,
     clock: Clock,
     /// Recent tasks by version (lockstep frames name the version they run under).
     tasks: std::collections::BTreeMap<u64, Task>,
@@ -85,9 +90,27 @@ impl State {
         } else {
             None
         };
-        let (c, st) = self.agent.step(f, t, d, self.rejects.count());
-        let seq = f.seq;
+        if Agent::may_think_long(t) {
+            let job = (f.clone(), t.clone(), self.rejects.count());
+            self.pending = None;
+            if self.slow.send(job).is_err() {
+                self.error.get_or_insert_with(|| "the agent's worker thread is gone".into());
+            }
+            return;
+        }
+        let step = match self.agent.lock() {
+            Ok(mut a) => a.step(f, t, d, self.rejects.count()),
+            Err(_) => {
+                self.error.get_or_insert_with(|| "agent poisoned".into());
+                return;
+            }
+        };
         self.pending = None;
+        self.publish(step);
+    }
+
+    fn publish(&mut self, (c, st): (protocol::WheelCommand, protocol::AgentStatus)) {
+        let seq = c.seq;
         self.answered += 1;
         let mut r = self.cmd.put(encode(&c)).wait();
         // Status goes out when the behaviour's state changes, and every STATUS_EVERY ticks.
@@ -112,8 +135,11 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         )
         .into());
     }
+    let agent = Arc::new(Mutex::new(Agent::new(id, &scenario)));
+    let (slow_tx, slow_rx) = std::sync::mpsc::channel::<(WorldFrame, Task, u64)>();
     let state = Arc::new(Mutex::new(State {
-        agent: Agent::new(id, &scenario),
+        agent: agent.clone(),
+        slow: slow_tx,
         clock,
         tasks: Default::default(),
         pending: None,
@@ -125,6 +151,19 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         rejects: RejectCounter::default(),
         error: None,
     }));
+    let worker_state = state.clone();
+    std::thread::Builder::new().name(format!("agent-{id}-worker")).spawn(move || {
+        while let Ok((f, t, rejected)) = slow_rx.recv() {
+            let step = match agent.lock() {
+                Ok(mut a) => a.step(&f, &t, None, rejected),
+                Err(_) => break,
+            };
+            match worker_state.lock() {
+                Ok(mut g) => g.publish(step),
+                Err(_) => break,
+            }
+        }
+    })?;
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel::<()>();
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
