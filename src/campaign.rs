@@ -167,7 +167,7 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         return None;
     }
     let mut t = String::from(
-        "| scenario | runs | success | position error avg / σ / max [m] | thesis | orientation error avg / σ / max [rad] | thesis |\n|---|---|---|---|---|---|---|\n",
+        "| scenario | runs | success | position error avg / σ / max [m] | thesis | orientation error avg / σ / max [rad] | thesis | pushes / side changes / planning [s], medians |\n|---|---|---|---|---|---|---|---|\n",
     );
     let (mut all_p, mut all_o) = (Vec::new(), Vec::new());
     for n in names {
@@ -184,8 +184,14 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         let th = THESIS_TABLE_2_1.iter().find(|(s, _)| *s == n).map(|(_, v)| *v);
         let thp = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[0], v[1], v[2]));
         let tho = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[3], v[4], v[5]));
+        let med = |k: &str| {
+            let mut v: Vec<f64> = mine.iter().filter_map(|o| metric(o, k)).collect();
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
+        let extra = format!("{} / {} / {:.1}", med("pushes"), med("side_changes"), med("planning_time_s"));
         t += &format!(
-            "| {n} | {} | {ok} | {:.4} / {:.4} / {:.4} | {thp} | {:.4} / {:.4} / {:.4} | {tho} |\n",
+            "| {n} | {} | {ok} | {:.4} / {:.4} / {:.4} | {thp} | {:.4} / {:.4} / {:.4} | {tho} | {extra} |\n",
             mine.len(),
             a[0],
             a[1],
@@ -196,7 +202,7 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         );
     }
     let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
-    t += &format!("| all | | | mean {:.4} | mean 0.0174 | mean {:.4} | mean 0.0296 |\n", a[0], b[0]);
+    t += &format!("| all | | | mean {:.4} | mean 0.0174 | mean {:.4} | mean 0.0296 | |\n", a[0], b[0]);
     Some(t)
 }
 
