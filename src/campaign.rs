@@ -154,7 +154,8 @@ fn mean_sd_max(v: &[f64]) -> [f64; 3] {
 }
 
 /// Table 2.1 of our runs beside the thesis's: final position and orientation errors
-/// (avg, σ, max) per scenario, over the runs that executed their plan.
+/// (avg, σ, max) per scenario, over the runs that executed their plan (for summaries
+/// without `plan_executed`, told by their reason).
 pub fn table_2_1(rows: &[Row]) -> Option<String> {
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
@@ -174,10 +175,17 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         let mine: Vec<&RunOutcome> =
             rows.iter().filter(|r| r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).collect();
         let ok = mine.iter().filter(|o| o.summary.success).count();
-        let p: Vec<f64> =
-            mine.iter().filter_map(|o| metric(o, "final_position_error_m")).filter(|v| v.is_finite()).collect();
-        let q: Vec<f64> =
-            mine.iter().filter_map(|o| metric(o, "final_orientation_error_rad")).filter(|v| v.is_finite()).collect();
+        // Errors over the runs that executed their plan (as the thesis's table counts the
+        // tests that ran); runs whose behaviour failed are counted in `success` only.
+        let executed: Vec<&&RunOutcome> = mine
+            .iter()
+            .filter(|o| match metric(o, "plan_executed") {
+                Some(v) => v == 1.0,
+                None => o.summary.reason.starts_with("plan executed") || o.summary.success,
+            })
+            .collect();
+        let p: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_position_error_m")).collect();
+        let q: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_orientation_error_rad")).collect();
         all_p.extend(&p);
         all_o.extend(&q);
         let (a, b) = (mean_sd_max(&p), mean_sd_max(&q));

@@ -329,6 +329,7 @@ impl Coordinator {
             format!("time limit {} s", self.sc.time.limit_s)
         };
         let mut metrics = Map::new();
+        metrics.insert("plan_executed".into(), json!(u8::from(done)));
         metrics.insert("final_position_error_m".into(), json!(pos_err));
         metrics.insert("final_orientation_error_rad".into(), json!(rot_err));
         metrics.insert("total_time_s".into(), json!(frame.time_s));
