@@ -198,15 +198,18 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
             v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
         };
         let extra = format!("{} / {} / {:.1}", med("pushes"), med("side_changes"), med("planning_time_s"));
+        let three = |v: &[f64], m: [f64; 3]| {
+            if v.is_empty() {
+                "– (no run executed its plan)".to_string()
+            } else {
+                format!("{:.4} / {:.4} / {:.4}", m[0], m[1], m[2])
+            }
+        };
         t += &format!(
-            "| {n} | {} | {ok} | {:.4} / {:.4} / {:.4} | {thp} | {:.4} / {:.4} / {:.4} | {tho} | {extra} |\n",
+            "| {n} | {} | {ok} | {} | {thp} | {} | {tho} | {extra} |\n",
             mine.len(),
-            a[0],
-            a[1],
-            a[2],
-            b[0],
-            b[1],
-            b[2]
+            three(&p, a),
+            three(&q, b)
         );
     }
     let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
