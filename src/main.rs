@@ -299,7 +299,7 @@ fn main() -> ExitCode {
             }
         }
         Cmd::BenchMpc => {
-            for horizon in [15usize, 30] {
+            for horizon in [10usize, 15, 30] {
                 let (med, p99) = pushswarm::bench::mpc_step_us(horizon, 2000);
                 println!("LTV MPC step, horizon {horizon}: median {med:.0} µs, p99 {p99:.0} µs");
             }
