@@ -100,3 +100,29 @@ fn a_zenoh_config_file_passes_through() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("bad.json5"), "{err}");
 }
+
+#[test]
+fn bad_push_scenarios_are_named_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch2-s1.toml")).unwrap();
+    let bumper = "bumper = { kind = \"flat\", width = 0.07, offset = 0.05, thickness = 0.01 }";
+    let cases = [
+        ("round.toml", base.replace(bumper, "bumper = { kind = \"round\" }"), "needs a robot_model with a flat bumper"),
+        ("target.toml", base.replace("target = [1.3, 0.75, 0]", "target = [0.95, 0.6, 0]"), "inside obstacle"),
+        ("margin.toml", format!("{base}\n[controller.push]\nlimit_margin = 0.5\n"), "controller.push.limit_margin"),
+        (
+            "mismatch.toml",
+            base.replace("friction_mismatch = 0.25", "friction_mismatch = 1.5"),
+            "noise.friction_mismatch",
+        ),
+    ];
+    for (name, text, want) in cases {
+        assert_ne!(text, base, "{name}: the case did not change the file");
+        let p = write(tmp.path(), name, &text);
+        let (code, err) = run_file(&p, &out);
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains(want), "{name}: expected {want:?} in {err:?}");
+    }
+}
