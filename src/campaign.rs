@@ -146,6 +146,12 @@ pub const THESIS_TABLE_2_1: [(&str, [f64; 6]); 9] = [
     ("ch2-s9", [0.0092, 0.0058, 0.0150, 0.0117, 0.0128, 0.0314]),
 ];
 
+/// The middle value (the upper one of an even count), as the tables have always shown.
+fn upper_median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
 fn mean_sd_max(v: &[f64]) -> [f64; 3] {
     let n = v.len().max(1) as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -192,11 +198,7 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         let th = THESIS_TABLE_2_1.iter().find(|(s, _)| *s == n).map(|(_, v)| *v);
         let thp = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[0], v[1], v[2]));
         let tho = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[3], v[4], v[5]));
-        let med = |k: &str| {
-            let mut v: Vec<f64> = mine.iter().filter_map(|o| metric(o, k)).collect();
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-        };
+        let med = |k: &str| upper_median(mine.iter().filter_map(|o| metric(o, k)).collect()).unwrap_or(f64::NAN);
         let extra = format!("{} / {} / {:.1}", med("pushes"), med("side_changes"), med("planning_time_s"));
         let three = |v: &[f64], m: [f64; 3]| {
             if v.is_empty() {
@@ -374,14 +376,7 @@ fn time_table(rows: &[Row]) -> String {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.scenario == n).collect();
         let ok: Vec<&RunOutcome> =
             mine.iter().filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).collect();
-        let med = |mut v: Vec<f64>| {
-            if v.is_empty() {
-                "–".to_string()
-            } else {
-                v.sort_by(f64::total_cmp);
-                format!("{:.1}", v[v.len() / 2])
-            }
-        };
+        let med = |v: Vec<f64>| upper_median(v).map_or("–".to_string(), |m| format!("{m:.1}"));
         let times = ok.iter().filter_map(|o| metric(o, "total_time_s")).collect();
         let deltas = ok.iter().filter_map(|o| metric(o, "delta_s")).collect();
         let done = mine.iter().filter(|r| r.outcome.is_ok()).count();

@@ -77,7 +77,8 @@ pub fn run(offset: f64, constrained: bool) -> LineRun {
         let push =
             constrained.then_some(PushConstraint { r_plus: lim.plus * margin, r_minus: lim.minus * margin, y_or });
         let out = mpc.step(&[rp.x, rp.y, rp.theta, cmd.0, cmd.1], &traj, k as f64 * sc.time.tick_s, push, &[]);
-        let (l, r) = drive.saturate(drive.wheels(out.v, out.omega).0, drive.wheels(out.v, out.omega).1);
+        let (l, r) = drive.wheels(out.v, out.omega);
+        let (l, r) = drive.saturate(l, r);
         cmd = drive.unicycle(l, r);
         plant.set_command(0, l, r);
         plant.step();

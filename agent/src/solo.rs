@@ -64,7 +64,6 @@ pub struct Solo {
     steps_per_rev: u32,
     dt: f64,
     body_radius: f64,
-    outline: Vec<P2>,
     circumradius: f64,
     pusher: Pusher,
     grid: OccupancyGrid,
@@ -128,7 +127,6 @@ impl Solo {
             dt: sc.time.tick_s,
             body_radius,
             circumradius: geo::enclosing_circle(&pusher.outline).1,
-            outline: pusher.outline.clone(),
             pusher,
             grid,
             cells,
@@ -295,7 +293,7 @@ impl Solo {
             pose[2] += kappa * ds;
             let obj = self.pusher.object_pose(pose, s);
             if !self.grid.disc_free([pose[0], pose[1]], self.pusher.robot_radius)
-                || self.grid.polygon_collides(&self.outline, obj)
+                || self.grid.polygon_collides(&self.pusher.outline, obj)
             {
                 return None;
             }
@@ -345,7 +343,7 @@ impl Solo {
         let Some(next) = self.plan.pending.front().cloned() else { return self.finish() };
         let h = next.start[2];
         let dir = [h.cos(), h.sin()];
-        let keep_out = geo::transform(&self.outline, o[0], o[1], o[2]);
+        let keep_out = geo::transform(&self.pusher.outline, o[0], o[1], o[2]);
         let radius = self.body_radius + self.p.clearance_margin_m;
         // The safe pose backs off from the pushing pose along its heading; near a wall it
         // backs off less (the pushing pose itself is clear: the planner checked it).

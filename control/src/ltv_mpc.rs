@@ -141,6 +141,9 @@ pub struct LtvMpc {
     nearest: Vec<(f64, usize)>,
 }
 
+/// Signs (s_v, s_ω) of the four rows ±v ± ω L/2 ≤ v_max that bound both wheels' speeds.
+const WHEEL_SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)];
+
 /// Variable indices.
 fn u_col(i: usize, k: usize) -> usize {
     2 * i + k
@@ -193,7 +196,7 @@ impl LtvMpc {
         }
         let half = p.axle_length / 2.0;
         for j in 1..=h {
-            for (q, (sv, sw)) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)].into_iter().enumerate() {
+            for (q, (sv, sw)) in WHEEL_SIGNS.into_iter().enumerate() {
                 let row = r.wheel + 4 * (j - 1) + q;
                 fixed.push((pat.add(row, e_col(h, j, 3)), sv));
                 fixed.push((pat.add(row, e_col(h, j, 4)), sw * half));
@@ -382,7 +385,7 @@ impl LtvMpc {
         let half = self.p.axle_length / 2.0;
         for j in 1..=h {
             let rf = &self.refs[j];
-            for (q, (sv, sw)) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)].into_iter().enumerate() {
+            for (q, (sv, sw)) in WHEEL_SIGNS.into_iter().enumerate() {
                 self.b[r.wheel + 4 * (j - 1) + q] = self.p.wheel_speed_max - sv * rf.v - sw * half * rf.omega;
             }
             // (2.57): −k+ e_v + e_ω ≤ k+ v_d − ω_d and k− e_v − e_ω ≤ −k− v_d + ω_d.

@@ -56,10 +56,6 @@ impl Compiled {
     pub fn set(&mut self, slot: usize, value: f64) {
         self.matrix.nzval[self.position[slot]] = value;
     }
-
-    pub fn values(&self) -> &[f64] {
-        &self.matrix.nzval
-    }
 }
 
 #[cfg(test)]

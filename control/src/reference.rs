@@ -28,10 +28,8 @@ impl Trajectory {
             let (a, b) = if i + 1 < path.len() { (path[i], path[i + 1]) } else { (path[i - 1], path[i]) };
             (b[1] - a[1]).atan2(b[0] - a[0])
         };
+        // Headings unwrapped along the path, so that curvature is their derivative.
         let mut heading: Vec<f64> = (0..path.len()).map(tangent).collect();
-        for h in heading.iter_mut().skip(1) {
-            *h = wrap_angle(*h); // unwrapped below
-        }
         for i in 1..heading.len() {
             heading[i] = heading[i - 1] + wrap_angle(heading[i] - heading[i - 1]);
         }

@@ -132,17 +132,11 @@ pub fn shortest_stable(start: Pose, end: Pose, lim: &CurvatureLimits, samples: u
     let k_max = 6.0 * chord;
     let make = |k: &[f64]| Cubic { start, end, k_i: k[0], k_f: k[1] };
     let objective = |k: &[f64], g: Option<&mut [f64]>, _: &mut ()| -> f64 {
-        let l = make(k).length();
+        let l = |k: [f64; 2]| make(&k).length();
         if let Some(g) = g {
-            for j in 0..2 {
-                let h = 1e-6 * chord.max(1e-3);
-                let (mut kp, mut km) = ([k[0], k[1]], [k[0], k[1]]);
-                kp[j] += h;
-                km[j] -= h;
-                g[j] = (make(&kp).length() - make(&km).length()) / (2.0 * h);
-            }
+            central_gradient(l, [k[0], k[1]], 1e-6 * chord.max(1e-3), g);
         }
-        l
+        l([k[0], k[1]])
     };
     // One constraint per sample and side of (2.7), g ≤ 0.
     let cons: Vec<_> = (0..=samples)
@@ -203,11 +197,19 @@ fn curvature_constraint(
     move |k: &[f64], g: Option<&mut [f64]>, _: &mut ()| {
         let c = |k: [f64; 2]| Cubic { start, end, k_i: k[0], k_f: k[1] }.curvature(s) * r - 1.0;
         if let Some(g) = g {
-            let h = 1e-6 * chord.max(1e-3);
-            g[0] = (c([k[0] + h, k[1]]) - c([k[0] - h, k[1]])) / (2.0 * h);
-            g[1] = (c([k[0], k[1] + h]) - c([k[0], k[1] - h])) / (2.0 * h);
+            central_gradient(c, [k[0], k[1]], 1e-6 * chord.max(1e-3), g);
         }
         c([k[0], k[1]])
+    }
+}
+
+/// ∂f/∂k by central differences of step h (SLSQP needs gradients; two variables).
+fn central_gradient(f: impl Fn([f64; 2]) -> f64, k: [f64; 2], h: f64, g: &mut [f64]) {
+    for (j, gj) in g.iter_mut().enumerate().take(2) {
+        let (mut kp, mut km) = (k, k);
+        kp[j] += h;
+        km[j] -= h;
+        *gj = (f(kp) - f(km)) / (2.0 * h);
     }
 }
 

@@ -10,6 +10,24 @@ pub mod push_plan;
 pub mod route;
 pub mod rrt_star;
 
+use std::cmp::Ordering;
+
+/// An entry of an A* open list: (f, id), ordered so that `BinaryHeap` pops the lowest f
+/// first (ties: the lowest id, for determinism).
+#[derive(PartialEq)]
+pub(crate) struct Open(pub f64, pub usize);
+impl Eq for Open {}
+impl PartialOrd for Open {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Open {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
 /// Why planning failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {

@@ -6,12 +6,11 @@
 
 use crate::cubic::{shortest_stable, Cubic, Pose};
 use crate::grid::OccupancyGrid;
-use crate::PlanError;
+use crate::{Open, PlanError};
 use mechanics::geometry as geo;
 use mechanics::kinematics::wrap_angle;
 use mechanics::stable_push::{curvature_limits, CurvatureLimits, LimitSurface, LineContact};
 use mechanics::P2;
-use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 use std::f64::consts::PI;
 
@@ -174,20 +173,6 @@ struct Node {
     parent: Option<usize>,
     /// The push from this node's pose to the parent's (None for side changes and root).
     push: Option<Cubic>,
-}
-
-#[derive(PartialEq)]
-struct Open(f64, usize);
-impl Eq for Open {}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Open {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1)) // min-heap on f, then on id
-    }
 }
 
 /// Algorithm 1 over the waypoints `gamma` (Γ, start first, target position last), with

@@ -2,24 +2,10 @@
 //! a disc that must also keep clear of the object, shortened by line-of-sight.
 
 use crate::grid::OccupancyGrid;
+use crate::Open;
 use mechanics::geometry as geo;
 use mechanics::P2;
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-
-#[derive(PartialEq)]
-struct Open(f64, usize);
-impl Eq for Open {}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Open {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
-}
 
 /// A disc of `radius` placed at `p` is clear of the map and of `keep_out` (a polygon
 /// in world coordinates, e.g. the object).

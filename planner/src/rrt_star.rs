@@ -9,6 +9,7 @@
 
 use crate::grid::OccupancyGrid;
 use crate::PlanError;
+use mechanics::geometry::dist;
 use mechanics::P2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -194,10 +195,6 @@ pub fn densify(points: &[P2], spacing: f64) -> Vec<P2> {
         }
     }
     out
-}
-
-fn dist(a: P2, b: P2) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
 fn lerp(a: P2, b: P2, t: f64) -> P2 {
