@@ -229,6 +229,10 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
     Some(t)
 }
 
+/// The consensus error's columns (empty without `mean = "consensus"`): the mean over
+/// ticks of the worst agent's error, its 99th percentile and its maximum.
+const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
+
 fn metric(o: &RunOutcome, k: &str) -> Option<f64> {
     o.summary.metrics.get(k).and_then(|v| v.as_f64())
 }
@@ -236,8 +240,10 @@ fn metric(o: &RunOutcome, k: &str) -> Option<f64> {
 fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
     let targets =
         rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
-    let mut s =
-        String::from("scenario,seed,success,reason,sim_time_s,wall_time_s,total_time_s,delta_s,consensus_error_mean_m");
+    let mut s = String::from("scenario,seed,success,reason,sim_time_s,wall_time_s,total_time_s,delta_s");
+    for k in CONSENSUS_COLUMNS {
+        s += &format!(",{k}");
+    }
     for k in PUSH_COLUMNS {
         s += &format!(",{k}");
     }
@@ -251,7 +257,7 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
             Ok(o) => {
                 let m = &o.summary;
                 s += &format!(
-                    "{},{},{},\"{}\",{:.3},{:.3},{},{},{}",
+                    "{},{},{},\"{}\",{:.3},{:.3},{},{}",
                     r.scenario,
                     r.seed,
                     m.success,
@@ -260,8 +266,10 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
                     m.wall_time_s,
                     f(metric(o, "total_time_s")),
                     f(metric(o, "delta_s")),
-                    f(metric(o, "consensus_error_mean_m"))
                 );
+                for k in CONSENSUS_COLUMNS {
+                    s += &format!(",{}", f(metric(o, k)));
+                }
                 for k in PUSH_COLUMNS {
                     s += &format!(",{}", metric(o, k).map_or(String::new(), |v| format!("{v:.5}")));
                 }
@@ -270,8 +278,8 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
                 }
             }
             Err(e) => {
-                s += &format!("{},{},false,\"error: {}\",,,,,", r.scenario, r.seed, e.replace('"', "'"));
-                s += &",".repeat(PUSH_COLUMNS.len() + targets);
+                s += &format!("{},{},false,\"error: {}\",,,,", r.scenario, r.seed, e.replace('"', "'"));
+                s += &",".repeat(CONSENSUS_COLUMNS.len() + PUSH_COLUMNS.len() + targets);
             }
         }
         s.push('\n');

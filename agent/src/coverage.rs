@@ -50,6 +50,8 @@ pub struct Coverage {
     arena: [f64; 4],
     /// The arena shrunk by the robot's footprint: where its centre can go.
     reachable: [f64; 4],
+    /// The arena's diagonal: no two robots are further apart.
+    spread: f64,
     points: Vec<P2>,
     ws: Workspace,
     cell: Cell,
@@ -68,6 +70,7 @@ impl Coverage {
             lookahead,
             arena,
             reachable: [arena[0] + m, arena[1] - m, arena[2] + m, arena[3] - m],
+            spread: (arena[1] - arena[0]).hypot(arena[3] - arena[2]),
             points: Vec::new(),
             ws: Workspace::default(),
             cell: Cell::default(),
@@ -119,11 +122,13 @@ impl Coverage {
                     (true, Some(_), None) => 1.0,
                     _ => 0.0,
                 };
-                let est = self.consensus.step(consensus::covering_signal(here, w), degree, &self.neighbours);
+                // Relative to the object (with none, w = 0 and the origin does not matter).
+                let o = p_o.unwrap_or(here);
+                let est = self.consensus.step(consensus::covering_signal(here, w, o), degree, &self.neighbours);
                 let Some(p_o) = p_o else {
                     return CoverageOutput { wheels: (0.0, 0.0), state: "no_object", distance: None, beacon: None };
                 };
-                let mean = consensus::steering_mean(&est, frame.robots.len(), p.covering_mean);
+                let mean = consensus::steering_mean(&est, frame.robots.len(), p.covering_mean, p_o, self.spread);
                 let (u, _) = potential::u_swarm(mean, p_o, v_des.unwrap_or([0.0, 0.0]), &field);
                 let beacon = protocol::Beacon {
                     mean: [est[0], est[1]],

@@ -19,9 +19,10 @@ pub struct Coordinator {
     current: TaskKind,
     version: u64,
     consensus_error: Vec<f64>,
-    /// The true steering mean of the previous frame: what this frame's beacons (sent
-    /// with the answers to that frame) estimate.
-    prev_mean: Option<[f64; 2]>,
+    /// The true steering mean of the previous frame and the object's position then:
+    /// what this frame's beacons (sent with the answers to that frame) estimate, and the
+    /// origin they were made relative to.
+    prev_mean: Option<([f64; 2], [f64; 2])>,
     /// The pushing robot's latest report (single-robot pushing).
     report: Option<PushReport>,
 }
@@ -49,18 +50,21 @@ fn mean(frame: &WorldFrame) -> [f64; 2] {
 /// them would hold the density beside the object while those behind it could already
 /// push. The exact average of the signal the agents' consensus tracks, through the same
 /// `consensus::steering_mean`, so both modes steer by one definition.
-fn covering_mean(frame: &WorldFrame, p_o: [f64; 2], v_des: [f64; 2], field: &Field) -> [f64; 2] {
+fn covering_mean(frame: &WorldFrame, p_o: [f64; 2], v_des: [f64; 2], field: &Field, spread: f64) -> [f64; 2] {
     let n = frame.robots.len();
     let mut avg = [0.0; 5];
     for r in &frame.robots {
         let p = [r.pose.x, r.pose.y];
-        let s =
-            consensus::covering_signal(p, potential::covering_weight(p, p_o, v_des, field, potential::COVER_BAND_RAD));
+        let s = consensus::covering_signal(
+            p,
+            potential::covering_weight(p, p_o, v_des, field, potential::COVER_BAND_RAD),
+            p_o,
+        );
         for k in 0..5 {
             avg[k] += s[k] / n as f64;
         }
     }
-    consensus::steering_mean(&avg, n, true)
+    consensus::steering_mean(&avg, n, true, p_o, spread)
 }
 
 impl Coordinator {
@@ -316,6 +320,10 @@ impl Coordinator {
                     let e = &self.consensus_error;
                     metrics.insert("consensus_error_mean_m".into(), json!(e.iter().sum::<f64>() / e.len() as f64));
                     metrics.insert("consensus_error_max_m".into(), json!(e.iter().cloned().fold(0.0, f64::max)));
+                    // The worst ticks are the start-up transient (each estimate starts
+                    // from its own robot's signal); the 99th percentile is past it.
+                    let (_, p99) = mechanics::stats::median_p99(&mut e.clone());
+                    metrics.insert("consensus_error_p99_m".into(), json!(p99));
                 }
                 let summary = self.summarize(frame, all, reason, metrics);
                 self.summary = Some(summary.clone());
@@ -373,6 +381,12 @@ impl Coordinator {
         self.advance(frame, TaskKind::Done, Some(summary))
     }
 
+    /// The arena's diagonal: no two robots are further apart (`consensus::steering_mean`).
+    fn spread(&self) -> f64 {
+        let a = &self.sc.arena;
+        (a.x[1] - a.x[0]).hypot(a.y[1] - a.y[0])
+    }
+
     /// The true mean the swarm steers by (all robots', or the covering robots'), the
     /// object's position and the direction law's v_des; `None` without an object or target.
     fn steering_mean(&self, frame: &WorldFrame) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
@@ -382,7 +396,11 @@ impl Coordinator {
         let o = frame.objects.iter().find(|o| o.id == *object)?;
         let p_o = [o.pose.x, o.pose.y];
         let v_des = potential::direction(*targets.get(*active)?, p_o);
-        let m = if *covering { covering_mean(frame, p_o, v_des, &Field::thesis(*r_man)) } else { mean(frame) };
+        let m = if *covering {
+            covering_mean(frame, p_o, v_des, &Field::thesis(*r_man), self.spread())
+        } else {
+            mean(frame)
+        };
         Some((m, p_o, v_des))
     }
 
@@ -390,16 +408,17 @@ impl Coordinator {
     /// at the previous frame) were from the true one at that frame.
     fn track_consensus(&mut self, frame: &WorldFrame) {
         let TaskKind::Swarm { covering_mean: covering, .. } = &self.current else { return };
-        let (prev, now) = (self.prev_mean, self.steering_mean(frame).map(|s| s.0));
+        let (prev, now) = (self.prev_mean, self.steering_mean(frame).map(|s| (s.0, s.1)));
         self.prev_mean = now;
-        let Some(m) = prev else { return };
-        let n = frame.robots.len();
+        // The beacons were made relative to the object where it was then.
+        let Some((m, p_o)) = prev else { return };
+        let (n, spread) = (frame.robots.len(), self.spread());
         let worst = frame
             .robots
             .iter()
             .filter_map(|r| r.beacon)
             .map(|b| {
-                let e = consensus::steering_mean(&b.estimate(), n, *covering);
+                let e = consensus::steering_mean(&b.estimate(), n, *covering, p_o, spread);
                 (e[0] - m[0]).hypot(e[1] - m[1])
             })
             .fold(None, |a: Option<f64>, e| Some(a.map_or(e, |a| a.max(e))));

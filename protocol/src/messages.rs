@@ -35,14 +35,15 @@ pub struct Beacon {
     pub mean: [f64; 2],
     /// Its neighbour count (for the Metropolis weights).
     pub degree: u32,
-    /// With the covering mean: its estimates of the averages over all robots of w·x, w·y
-    /// and w, where w is a robot's covering weight (1 behind the object, 0 going round).
+    /// With the covering mean: its estimates of the averages over all robots of
+    /// w·(x − o_x), w·(y − o_y) and w, where w is a robot's covering weight (1 behind the
+    /// object, 0 going round) and o the object's centre in the frame it answered.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub covering: Option<[f64; 3]>,
 }
 
 impl Beacon {
-    /// The estimate as one vector [x̄, ȳ, mean w·x, mean w·y, w̄] (zeros without the
+    /// The estimate as one vector [x̄, ȳ, mean w·(x − o_x), mean w·(y − o_y), w̄] (zeros without the
     /// covering mean), as `swarm::consensus` tracks it.
     pub fn estimate(&self) -> [f64; 5] {
         let c = self.covering.unwrap_or_default();

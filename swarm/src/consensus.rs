@@ -6,9 +6,13 @@
 //! the average of the estimates stays the average of the positions.
 //!
 //! The same recursion tracks any per-robot signal. For the covering mean (ours) each
-//! agent tracks r_i = [x, y, w·x, w·y, w] with w_i its covering weight (1 behind the
-//! object, 0 while the per-robot field takes it round, `potential::covering_weight`):
-//! the covering robots' mean is then a ratio of the weighted averages ([`steering_mean`]).
+//! agent tracks r_i = [x, y, w·(x − o_x), w·(y − o_y), w] with w_i its covering weight (1
+//! behind the object, 0 while the per-robot field takes it round,
+//! `potential::covering_weight`) and o the object's centre, which every agent sees in
+//! the frame: the covering robots' mean is then a ratio of the weighted averages
+//! ([`steering_mean`]). Positions relative to the object keep the weighted entries small:
+//! when a robot's weight jumps, its own estimate of the weighted sum jumps by w·(p − o),
+//! a few decimetres, not by its position in the arena.
 
 use crate::P2;
 
@@ -54,25 +58,38 @@ impl<const D: usize> Consensus<D> {
     }
 }
 
-/// The signal r_i = [x, y, w·x, w·y, w] of robot `p` with covering weight `w`
-/// (`potential::covering_weight`).
-pub fn covering_signal(p: P2, w: f64) -> [f64; 5] {
-    [p[0], p[1], w * p[0], w * p[1], w]
+/// The signal r_i = [x, y, w·(x − o_x), w·(y − o_y), w] of robot `p` with covering weight
+/// `w` (`potential::covering_weight`), relative to the object's centre `o`.
+pub fn covering_signal(p: P2, w: f64, o: P2) -> [f64; 5] {
+    [p[0], p[1], w * (p[0] - o[0]), w * (p[1] - o[1]), w]
 }
 
 /// The mean the swarm steers by, from an estimate of [`covering_signal`]'s average over
-/// `n` robots. With the covering mean: the covering robots' mean with all robots' mean
-/// counted as one more covering robot, (Σ_cov p + x̄) / (n_cov + 1) — continuous as
-/// robots join and leave, all robots' mean when none covers, and well-conditioned: the
-/// estimated share w̄ = n_cov / n of a dynamic consensus can pass near or below 0 after a
-/// robot leaves, and a bare ratio would then blow up. Without it, all robots' mean.
-pub fn steering_mean(estimate: &[f64; 5], n: usize, covering: bool) -> P2 {
+/// `n` robots made relative to `o`. With the covering mean: the covering robots' mean
+/// with all robots' mean counted as one more covering robot, (Σ_cov p + x̄) / (n_cov + 1),
+/// continuous as robots join and leave and all robots' mean when none covers. Without
+/// it, all robots' mean.
+///
+/// A dynamic consensus estimate is not always a possible average: after a robot leaves,
+/// the estimated share w̄ = n_cov / n of the agents near it passes near or below 0, and
+/// the ratio then multiplies the weighted entries' error by up to n. So the estimate is
+/// first made consistent: the first moment about the mean, M = mean w·(p − x̄), of a
+/// swarm inside a region of diameter `spread` satisfies |M| ≤ max(w̄, 0)·spread, and an
+/// estimate outside that disc is projected onto it. The true average never is, so the
+/// coordinator's exact mean is unchanged, and an agent that estimates that nobody covers
+/// steers by all robots' mean.
+pub fn steering_mean(estimate: &[f64; 5], n: usize, covering: bool, o: P2, spread: f64) -> P2 {
+    let mean = [estimate[0], estimate[1]];
     if !covering {
-        return [estimate[0], estimate[1]];
+        return mean;
     }
-    let prior = 1.0 / n.max(1) as f64;
-    let d = estimate[4].max(0.0) + prior;
-    [(estimate[2] + prior * estimate[0]) / d, (estimate[3] + prior * estimate[1]) / d]
+    // (Σ w p + x̄) / (Σ w + 1) = x̄ + M / (w̄ + 1/n).
+    let share = estimate[4].max(0.0);
+    let d = share + 1.0 / n.max(1) as f64;
+    let m = [estimate[2] - estimate[4] * (mean[0] - o[0]), estimate[3] - estimate[4] * (mean[1] - o[1])];
+    let (norm, lim) = (m[0].hypot(m[1]), share * spread);
+    let k = if norm > lim { lim / norm } else { 1.0 };
+    [mean[0] + k * m[0] / d, mean[1] + k * m[1] / d]
 }
 
 #[cfg(test)]
@@ -119,12 +136,13 @@ mod tests {
     /// robots' mean when none covers.
     #[test]
     fn the_weighted_estimates_track_the_covering_mean() {
+        const O: P2 = [0.3, -0.2];
         let n = 6;
         let mut agents = vec![Consensus::<5>::default(); n];
         let mut prev: Vec<Beacon<5>> = Vec::new();
         let pos: Vec<P2> = (0..n).map(|i| [(i as f64).cos(), (i as f64).sin()]).collect();
         let steer = |prev: &[Beacon<5>], covering: bool| -> Vec<P2> {
-            prev.iter().map(|b| steering_mean(&b.estimate, n, covering)).collect()
+            prev.iter().map(|b| steering_mean(&b.estimate, n, covering, O, 2.0)).collect()
         };
         let run = |agents: &mut Vec<Consensus<5>>, prev: &mut Vec<Beacon<5>>, covers: &dyn Fn(usize) -> bool| {
             for _ in 0..300 {
@@ -134,7 +152,7 @@ mod tests {
                             if prev.is_empty() { vec![] } else { vec![prev[(i + n - 1) % n], prev[(i + 1) % n]] };
                         Beacon {
                             estimate: agents[i].step(
-                                covering_signal(pos[i], if covers(i) { 1.0 } else { 0.0 }),
+                                covering_signal(pos[i], if covers(i) { 1.0 } else { 0.0 }, O),
                                 2,
                                 &nb,
                             ),
@@ -160,5 +178,36 @@ mod tests {
         assert!(steer(&prev, true).iter().all(|&m| close(m, want)), "after robot 2 leaves: {:?}", steer(&prev, true));
         run(&mut agents, &mut prev, &|_| false);
         assert!(steer(&prev, true).iter().all(|&m| close(m, all)), "none covers: all robots' mean");
+    }
+
+    /// Estimates no swarm could have: a negative share steers by all robots' mean, a
+    /// small share cannot pull the mean further than `spread` from it, and an exact
+    /// average is left as it is.
+    #[test]
+    fn an_impossible_estimate_is_made_consistent() {
+        let (o, n, spread) = ([1.0, 2.0], 12, 2.0);
+        let mean = [1.5, 2.5];
+        // After a robot left: its own share −0.3 and its weighted entries −0.3·(p − o).
+        let est = [mean[0], mean[1], -0.3 * 0.4, -0.3 * -0.3, -0.3];
+        assert_eq!(steering_mean(&est, n, true, o, spread), mean);
+        // Share 0.05 (less than one robot of 12) with weighted entries of a whole robot.
+        let est = [mean[0], mean[1], 1.0, 0.0, 0.05];
+        let s = steering_mean(&est, n, true, o, spread);
+        let off = (s[0] - mean[0]).hypot(s[1] - mean[1]);
+        assert!(off <= 0.05 * spread / (0.05 + 1.0 / 12.0) + 1e-12, "{s:?}");
+        // The exact average of three robots behind o (two covering) and their mean.
+        let pos = [[0.5, 2.0], [0.6, 2.2], [1.9, 2.0]];
+        let w = [1.0, 1.0, 0.0];
+        let mut avg = [0.0; 5];
+        for (p, w) in pos.iter().zip(w) {
+            let r = covering_signal(*p, w, o);
+            for k in 0..5 {
+                avg[k] += r[k] / 3.0;
+            }
+        }
+        let xbar = [(0.5 + 0.6 + 1.9) / 3.0, 6.2 / 3.0];
+        let want = [(0.5 + 0.6 + xbar[0]) / 3.0, (2.0 + 2.2 + xbar[1]) / 3.0];
+        let s = steering_mean(&avg, 3, true, o, spread);
+        assert!((s[0] - want[0]).abs() < 1e-12 && (s[1] - want[1]).abs() < 1e-12, "{s:?} vs {want:?}");
     }
 }
