@@ -113,6 +113,13 @@ fn min_exponent(poly: &[P2], g: &Form) -> f64 {
 /// is below e^−25 ≈ 1e−11 times the ratio of the cell's area to the resolved region's.
 const NEGLIGIBLE: f64 = 25.0;
 
+/// The quadrature's error target relative to the cell's mass, and its floor per unit
+/// area. With the forced splits above the centroid is then within a nanometre
+/// (`centroid_tolerance` in the tests: 0.03–0.4 nm); the floor alone, the target before,
+/// refined the peak's triangles 2–7× more for nothing a robot can follow.
+const REL_TOL: f64 = 1e-6;
+const ABS_TOL: f64 = 1e-9;
+
 /// Clips a convex polygon to an axis-aligned box.
 fn clip_box(poly: &[P2], lo: P2, hi: P2) -> Vec<P2> {
     let mut cur = poly.to_vec();
@@ -164,11 +171,17 @@ pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
     };
     let w = |q: P2| (shift - f.exponent(q)).exp();
     let sc = Scale { f: &f, shift, h: 2.0 * g.sigma_x.min(g.sigma_y) };
-    let total: f64 = (1..poly.len() - 1).map(|i| area(&[poly[0], poly[i], poly[i + 1]])).sum();
-    // Absolute tolerance: a billionth of the cell's largest possible mass (weight ≤ 1).
-    let tol = 1e-9 * total.max(1e-12);
+    let fan = |i: usize| [poly[0], poly[i], poly[i + 1]];
+    let (mut area_sum, mut mass) = (0.0, 0.0);
     for i in 1..poly.len() - 1 {
-        let t = [poly[0], poly[i], poly[i + 1]];
+        area_sum += area(&fan(i));
+        mass += rule(&fan(i), &w).mass;
+    }
+    // A millionth of the cell's mass, but never finer than a billionth of its largest
+    // possible mass (weight ≤ 1), where the rule has not found the peak yet.
+    let tol = (REL_TOL * mass).max(ABS_TOL * area_sum.max(1e-12));
+    for i in 1..poly.len() - 1 {
+        let t = fan(i);
         let coarse = rule(&t, &w);
         adaptive(&t, coarse, &w, &sc, tol, 12, &mut m);
     }
@@ -250,5 +263,46 @@ mod tests {
             "{c:?}"
         );
         assert!(c[0] < 0.25, "pulled to the near corner: {c:?}");
+    }
+
+    /// The tolerance against an independent reference: on an axis-aligned rectangle an
+    /// axis-aligned Gaussian separates, and each axis's centroid is a ratio of 1-D
+    /// integrals (composite Simpson, 200 000 intervals). Near the peak and 1 m away.
+    #[test]
+    fn centroid_tolerance() {
+        let simpson = |lo: f64, hi: f64, s: f64| {
+            // Weights relative to the end nearest the centre (0), as the quadrature's shift.
+            let near = if lo > 0.0 {
+                lo
+            } else if hi < 0.0 {
+                hi
+            } else {
+                0.0
+            };
+            let f = |x: f64| (-(x * x - near * near) / (2.0 * s * s)).exp();
+            let n = 200_000;
+            let h = (hi - lo) / n as f64;
+            let (mut m, mut mx) = (0.0, 0.0);
+            for i in 0..=n {
+                let x = lo + i as f64 * h;
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                m += w * f(x);
+                mx += w * f(x) * x;
+            }
+            mx / m
+        };
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: 0.1, sigma_y: 0.075, theta: 0.0 };
+        for (x0, x1, y0, y1) in [(0.05, 0.9, -0.4, 0.3), (-0.3, 0.02, -0.01, 0.5), (1.0, 1.6, 0.2, 0.7)] {
+            let c = centroid(&[[x0, y0], [x1, y0], [x1, y1], [x0, y1]], &g).unwrap();
+            let want = [simpson(x0, x1, 0.1), simpson(y0, y1, 0.075)];
+            let e = (c[0] - want[0]).hypot(c[1] - want[1]);
+            assert!(e < 1e-9, "cell x {x0}..{x1}, y {y0}..{y1}: {c:?} vs {want:?} ({e:e} m)");
+        }
     }
 }
