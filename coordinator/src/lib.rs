@@ -617,6 +617,56 @@ mod tests {
         assert!(m["consensus_error_max_m"].as_f64().unwrap() < 1e-12, "{m:?}");
     }
 
+    /// With the covering mean the beacons are relative to the object where it was in the
+    /// frame they answered: exact ones give 0 although the object moves 1 cm a frame (an
+    /// origin one frame late would put them 7 mm off).
+    #[test]
+    fn covering_beacons_are_judged_relative_to_the_object_then() {
+        let mut sc = swarm();
+        if let protocol::scenario::TaskSpec::Swarm { mean, targets, robot_field, covering_mean, .. } = &mut sc.task {
+            *mean = MeanSource::Consensus;
+            *targets = vec![[1.5, 0.0]];
+            *robot_field = true;
+            *covering_mean = true;
+        }
+        sc.time.limit_s = 0.1;
+        let mut c = Coordinator::new(sc);
+        let field = Field::thesis(c.r_man());
+        let place = |k: u64| {
+            let x = 0.01 * k as f64;
+            ([[-0.5 + x, 0.0], [-0.5 + x, 0.2], [x + 0.2, 0.45]], [x, 0.0])
+        };
+        let at = |k: u64| {
+            let (robots, o) = place(k);
+            let poses: Vec<Pose2> = robots.iter().map(|p| Pose2::new(p[0], p[1], 0.0)).collect();
+            let mut f = frame(k, &poses);
+            f.objects = vec![ObjectState { id: 0, pose: Pose2::new(o[0], o[1], 0.0), twist: Twist2::default() }];
+            if k > 0 {
+                // The exact average of the signals of frame k − 1.
+                let (robots, o) = place(k - 1);
+                let v = potential::direction([1.5, 0.0], o);
+                let mut avg = [0.0; 5];
+                for p in robots {
+                    let w = potential::covering_weight(p, o, v, &field, potential::COVER_BAND_RAD);
+                    let r = consensus::covering_signal(p, w, o);
+                    for i in 0..5 {
+                        avg[i] += r[i] / 3.0;
+                    }
+                }
+                for r in &mut f.robots {
+                    let covering = Some([avg[2], avg[3], avg[4]]);
+                    r.beacon = Some(protocol::Beacon { mean: [avg[0], avg[1]], degree: 2, covering });
+                }
+            }
+            f
+        };
+        c.step(&at(0));
+        c.step(&at(1));
+        let s = c.step(&at(2));
+        let m = &s.summary.expect("time limit").metrics;
+        assert!(m["consensus_error_max_m"].as_f64().unwrap() < 1e-12, "{m:?}");
+    }
+
     #[test]
     fn the_covering_mean_leaves_out_the_robots_going_round() {
         let three = |covering: bool| {

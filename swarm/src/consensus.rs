@@ -11,8 +11,11 @@
 //! `potential::covering_weight`) and o the object's centre, which every agent sees in
 //! the frame: the covering robots' mean is then a ratio of the weighted averages
 //! ([`steering_mean`]). Positions relative to the object keep the weighted entries small:
-//! when a robot's weight jumps, its own estimate of the weighted sum jumps by w·(p − o),
-//! a few decimetres, not by its position in the arena.
+//! when a robot's weight changes by Δw, its own estimate of the weighted sum jumps by
+//! Δw·(p − o), a few decimetres, not by Δw times its position in the arena. The origin
+//! moves with the object, so each tick adds (w̄_i − w_i)·Δo to agent i's weighted
+//! entries; these average to zero over the agents (the average still tracks the signals'
+//! exactly) and are a millimetre or so per tick at pushing speed.
 
 use crate::P2;
 
@@ -76,8 +79,8 @@ pub fn covering_signal(p: P2, w: f64, o: P2) -> [f64; 5] {
 /// first made consistent: the first moment about the mean, M = mean w·(p − x̄), of a
 /// swarm inside a region of diameter `spread` satisfies |M| ≤ max(w̄, 0)·spread, and an
 /// estimate outside that disc is projected onto it. The true average never is, so the
-/// coordinator's exact mean is unchanged, and an agent that estimates that nobody covers
-/// steers by all robots' mean.
+/// coordinator's exact mean is the same (up to rounding), and an agent that estimates
+/// that nobody covers steers by all robots' mean.
 pub fn steering_mean(estimate: &[f64; 5], n: usize, covering: bool, o: P2, spread: f64) -> P2 {
     let mean = [estimate[0], estimate[1]];
     if !covering {
