@@ -65,16 +65,26 @@ pub(crate) fn finite(field: &str, v: f64) -> Result<(), String> {
     }
 }
 
-fn pose(field: &str, p: &Pose2) -> Result<(), String> {
-    finite(&format!("{field}.x"), p.x)?;
-    finite(&format!("{field}.y"), p.y)?;
-    finite(&format!("{field}.theta"), p.theta)
+/// Like [`finite`] for a field whose name is built only if it is needed: the frames are
+/// validated by every agent every tick, and their names are per robot.
+fn finite_at(v: f64, field: impl FnOnce() -> String) -> Result<(), String> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{} is not finite ({v})", field()))
+    }
 }
 
-fn twist(field: &str, t: &Twist2) -> Result<(), String> {
-    finite(&format!("{field}.vx"), t.vx)?;
-    finite(&format!("{field}.vy"), t.vy)?;
-    finite(&format!("{field}.omega"), t.omega)
+fn pose(field: &dyn Fn() -> String, p: &Pose2) -> Result<(), String> {
+    [("x", p.x), ("y", p.y), ("theta", p.theta)]
+        .into_iter()
+        .try_for_each(|(k, v)| finite_at(v, || format!("{}.{k}", field())))
+}
+
+fn twist(field: &dyn Fn() -> String, t: &Twist2) -> Result<(), String> {
+    [("vx", t.vx), ("vy", t.vy), ("omega", t.omega)]
+        .into_iter()
+        .try_for_each(|(k, v)| finite_at(v, || format!("{}.{k}", field())))
 }
 
 fn time(t: f64) -> Result<(), String> {
@@ -85,23 +95,23 @@ fn time(t: f64) -> Result<(), String> {
     Ok(())
 }
 
-fn beacon(field: &str, b: &Beacon) -> Result<(), String> {
-    b.mean.iter().chain(b.covering.iter().flatten()).try_for_each(|v| finite(field, *v))
+fn beacon(field: &dyn Fn() -> String, b: &Beacon) -> Result<(), String> {
+    b.mean.iter().chain(b.covering.iter().flatten()).try_for_each(|v| finite_at(*v, field))
 }
 
 impl Validate for WorldFrame {
     fn validate(&self) -> Result<(), String> {
         time(self.time_s)?;
         for (i, r) in self.robots.iter().enumerate() {
-            pose(&format!("robots[{i}].pose"), &r.pose)?;
+            pose(&|| format!("robots[{i}].pose"), &r.pose)?;
             if let Some(b) = &r.beacon {
-                beacon(&format!("robots[{i}].beacon"), b)?;
+                beacon(&|| format!("robots[{i}].beacon"), b)?;
             }
-            twist(&format!("robots[{i}].twist"), &r.twist)?;
+            twist(&|| format!("robots[{i}].twist"), &r.twist)?;
         }
         for (i, o) in self.objects.iter().enumerate() {
-            pose(&format!("objects[{i}].pose"), &o.pose)?;
-            twist(&format!("objects[{i}].twist"), &o.twist)?;
+            pose(&|| format!("objects[{i}].pose"), &o.pose)?;
+            twist(&|| format!("objects[{i}].twist"), &o.twist)?;
         }
         Ok(())
     }
@@ -113,7 +123,7 @@ impl Validate for WheelCommand {
         finite("left_rad_s", self.left_rad_s)?;
         finite("right_rad_s", self.right_rad_s)?;
         if let Some(b) = &self.beacon {
-            beacon("beacon", b)?;
+            beacon(&|| "beacon".into(), b)?;
         }
         if self.phase.as_ref().is_some_and(|p| p.len() > 64) {
             return Err("phase is longer than 64 bytes".into());
@@ -132,10 +142,10 @@ impl Validate for Task {
                 return Err("tolerance_m must be positive".into());
             }
             for (i, g) in goals.iter().enumerate() {
-                finite(&format!("goals[{i}].x"), g.x)?;
-                finite(&format!("goals[{i}].y"), g.y)?;
+                finite_at(g.x, || format!("goals[{i}].x"))?;
+                finite_at(g.y, || format!("goals[{i}].y"))?;
                 if let Some(t) = g.theta {
-                    finite(&format!("goals[{i}].theta"), t)?;
+                    finite_at(t, || format!("goals[{i}].theta"))?;
                 }
             }
         }
@@ -181,8 +191,8 @@ impl Validate for Targets {
             return Err(format!("active {} > {} targets", self.active, self.targets.len()));
         }
         for (i, t) in self.targets.iter().enumerate() {
-            pose(&format!("targets[{i}].pose"), &t.pose)?;
-            finite(&format!("targets[{i}].tolerance_m"), t.tolerance_m)?;
+            pose(&|| format!("targets[{i}].pose"), &t.pose)?;
+            finite_at(t.tolerance_m, || format!("targets[{i}].tolerance_m"))?;
         }
         Ok(())
     }
@@ -203,7 +213,7 @@ impl Validate for RunSummary {
         finite("sim_time_s", self.sim_time_s)?;
         for (i, t) in self.targets.iter().enumerate() {
             if let Some(s) = t.reached_at_s {
-                finite(&format!("targets[{i}].reached_at_s"), s)?;
+                finite_at(s, || format!("targets[{i}].reached_at_s"))?;
             }
         }
         Ok(())
