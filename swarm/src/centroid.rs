@@ -115,8 +115,8 @@ const NEGLIGIBLE: f64 = 25.0;
 
 /// The quadrature's error target relative to the cell's mass, and its floor per unit
 /// area. With the forced splits above the centroid is then within a nanometre
-/// (`centroid_tolerance` in the tests: 0.03–0.4 nm); the floor alone, the target before,
-/// refined the peak's triangles 2–7× more for nothing a robot can follow.
+/// (`centroid_tolerance` in the tests); the floor alone, the target before, made the
+/// coverage step 2–7× slower for nothing a robot can follow.
 const REL_TOL: f64 = 1e-6;
 const ABS_TOL: f64 = 1e-9;
 
