@@ -25,7 +25,12 @@ pub struct Coordinator {
     prev_mean: Option<([f64; 2], [f64; 2])>,
     /// The pushing robot's latest report (single-robot pushing).
     report: Option<PushReport>,
+    /// Swarm pushing: where the object was when it last moved by `STALL_MOVE_M`, and when.
+    stall_anchor: Option<([f64; 2], f64)>,
 }
+
+/// How far the object must move to count as moving for `task.stall_s`, m.
+const STALL_MOVE_M: f64 = 0.01;
 
 /// What the coordinator publishes after frame k.
 pub struct CoordinatorStep {
@@ -82,6 +87,7 @@ impl Coordinator {
             version: 1,
             consensus_error: Vec::new(),
             prev_mean: None,
+            stall_anchor: None,
             report: None,
         };
         c.current = c.kind(0);
@@ -281,7 +287,14 @@ impl Coordinator {
                 self.advance(frame, TaskKind::Done, Some(summary))
             }
             TaskSpec::Swarm {
-                targets, tolerance_m, object, mean: source, delta_path_m, delta_object_size_m, ..
+                targets,
+                tolerance_m,
+                object,
+                mean: source,
+                delta_path_m,
+                delta_object_size_m,
+                stall_s,
+                ..
             } => {
                 let TaskKind::Swarm { active, .. } = self.current else { unreachable!("swarm scenario, swarm task") };
                 if source == MeanSource::Consensus {
@@ -297,12 +310,19 @@ impl Coordinator {
                     }
                 }
                 let all = active >= targets.len();
-                if !(all || out_of_time) {
+                let stalled = stall_s.filter(|_| !all).and_then(|s| self.stalled_for(frame, object, s));
+                if !(all || out_of_time || stalled.is_some()) {
                     let kind = self.kind(active);
                     return self.advance(frame, kind, None);
                 }
                 let reason = if all {
                     "every target reached".to_string()
+                } else if let Some(s) = stalled {
+                    format!(
+                        "stalled: the object moved less than {STALL_MOVE_M} m in {s} s, at target {} of {}",
+                        active + 1,
+                        targets.len()
+                    )
                 } else {
                     format!("time limit {} s at target {} of {}", self.sc.time.limit_s, active + 1, targets.len())
                 };
@@ -379,6 +399,21 @@ impl Coordinator {
         let summary = self.summarize(frame, success, reason, metrics);
         self.summary = Some(summary.clone());
         self.advance(frame, TaskKind::Done, Some(summary))
+    }
+
+    /// `Some(stall_s)` once the object has moved less than `STALL_MOVE_M` for `stall_s`.
+    fn stalled_for(&mut self, frame: &WorldFrame, object: u32, stall_s: f64) -> Option<f64> {
+        let o = frame.objects.iter().find(|o| o.id == object)?;
+        let p = [o.pose.x, o.pose.y];
+        match self.stall_anchor {
+            Some((a, t)) if (p[0] - a[0]).hypot(p[1] - a[1]) < STALL_MOVE_M => {
+                (frame.time_s - t >= stall_s).then_some(stall_s)
+            }
+            _ => {
+                self.stall_anchor = Some((p, frame.time_s));
+                None
+            }
+        }
     }
 
     /// The arena's diagonal: no two robots are further apart (`consensus::steering_mean`).
@@ -665,6 +700,43 @@ mod tests {
         let s = c.step(&at(2));
         let m = &s.summary.expect("time limit").metrics;
         assert!(m["consensus_error_max_m"].as_f64().unwrap() < 1e-12, "{m:?}");
+    }
+
+    /// `task.stall_s`: an object that creeps (under 1 cm) for that long ends the run as
+    /// stalled; one that keeps moving does not, and without the setting nothing stalls.
+    #[test]
+    fn an_object_that_does_not_move_stalls_the_run() {
+        let run = |stall_s: Option<f64>, step_m: f64| {
+            let mut sc = swarm();
+            if let protocol::scenario::TaskSpec::Swarm { stall_s: s, .. } = &mut sc.task {
+                *s = stall_s;
+            }
+            sc.time.limit_s = 100.0;
+            let mut c = Coordinator::new(sc);
+            for k in 0..=40 {
+                let mut f = frame(k, &[Pose2::new(-0.5, 0.0, 0.0), Pose2::new(-0.5, 0.2, 0.0)]);
+                let x = step_m * k as f64;
+                f.objects = vec![ObjectState { id: 0, pose: Pose2::new(x, 0.0, 0.0), twist: Twist2::default() }];
+                if let Some(sum) = c.step(&f).summary {
+                    return Some((sum.sim_time_s, sum.reason));
+                }
+            }
+            None
+        };
+        // 0.2 mm a tick: 8 mm in 40 ticks (2 s), under 1 cm.
+        let (t, reason) = run(Some(1.5), 0.0002).expect("stalled");
+        assert!(
+            (t - 1.5).abs() < 1e-9 && reason.starts_with("stalled") && reason.contains("target 1 of 2"),
+            "{t} {reason}"
+        );
+        assert_eq!(run(Some(1.5), 0.001), None, "5 cm in 2 s is moving");
+        assert_eq!(run(None, 0.0), None);
+        let err = protocol::scenario::parse(
+            "s.toml",
+            "name = \"s\"\n[arena]\nx = [-2.0, 2.0]\ny = [-2.0, 2.0]\n[task]\nmode = \"swarm\"\ntargets = [[1.0, 0.0]]\nsigma_x = 0.1\nsigma_y = 0.1\nstall_s = 0.0\n[[objects]]\nshape = { kind = \"rectangle\", width = 0.3, height = 0.4 }\npose = [0.0, 0.0, 0.0]\nmass = 0.5\nfloor_friction = 0.3\n[[robots]]\npose = [-0.5, 0.0]\n",
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("task.stall_s"), "{err}");
     }
 
     #[test]

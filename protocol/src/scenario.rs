@@ -391,6 +391,10 @@ pub enum TaskSpec {
         delta_path_m: Option<f64>,
         /// ... and the object size s, m.
         delta_object_size_m: Option<f64>,
+        /// The run fails early, as stalled, when the object has moved less than 1 cm for
+        /// this long, s (an object the swarm cannot move, or one pinned against a wall,
+        /// would otherwise run to the time limit). Off when absent.
+        stall_s: Option<f64>,
     },
     /// Single-robot pushing (thesis ch. 2): robot `robot` moves object `object` to
     /// `target` [x, y, θ] by pushing, planning around the obstacles.
@@ -1000,8 +1004,12 @@ fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario, ScenarioError> {
             gain,
             robot_field,
             covering_mean,
+            stall_s,
             ..
         } => {
+            if let Some(s) = stall_s {
+                positive(cx, &tsp, "task.stall_s", *s)?;
+            }
             if *covering_mean && !*robot_field {
                 return cx.err(
                     Some(tsp),
