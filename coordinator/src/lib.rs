@@ -729,7 +729,7 @@ mod tests {
             (t - 1.5).abs() < 1e-9 && reason.starts_with("stalled") && reason.contains("target 1 of 2"),
             "{t} {reason}"
         );
-        assert_eq!(run(Some(1.5), 0.001), None, "5 cm in 2 s is moving");
+        assert_eq!(run(Some(1.5), 0.001), None, "4 cm in 2 s is moving");
         assert_eq!(run(None, 0.0), None);
         let err = protocol::scenario::parse(
             "s.toml",

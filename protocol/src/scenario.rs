@@ -392,8 +392,9 @@ pub enum TaskSpec {
         /// ... and the object size s, m.
         delta_object_size_m: Option<f64>,
         /// The run fails early, as stalled, when the object has moved less than 1 cm for
-        /// this long, s (an object the swarm cannot move, or one pinned against a wall,
-        /// would otherwise run to the time limit). Off when absent.
+        /// this long, s, counted from the start too (an object the swarm cannot move, or
+        /// one pinned against a wall, would otherwise run to the time limit). Off when
+        /// absent.
         stall_s: Option<f64>,
     },
     /// Single-robot pushing (thesis ch. 2): robot `robot` moves object `object` to

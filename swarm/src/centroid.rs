@@ -113,8 +113,8 @@ fn min_exponent(poly: &[P2], g: &Form) -> f64 {
 /// is below e^−25 ≈ 1e−11 times the ratio of the cell's area to the resolved region's.
 const NEGLIGIBLE: f64 = 25.0;
 
-/// The quadrature's error target relative to the cell's mass, and its floor per unit
-/// area. With the forced splits above the centroid is then within a nanometre
+/// The quadrature's error target relative to the cell's mass (as the first pass of the
+/// rule estimates it), and its floor per unit area. With the forced splits above the centroid is then within a nanometre
 /// (`centroid_tolerance` in the tests); the floor alone, the target before, made the
 /// coverage step 2–7× slower for nothing a robot can follow.
 const REL_TOL: f64 = 1e-6;
@@ -177,8 +177,9 @@ pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
         area_sum += area(&fan(i));
         mass += rule(&fan(i), &w).mass;
     }
-    // A millionth of the cell's mass, but never finer than a billionth of its largest
-    // possible mass (weight ≤ 1), where the rule has not found the peak yet.
+    // A millionth of the cell's mass as the rule first estimates it, never finer than a
+    // billionth of its largest possible mass (weight ≤ 1): where that estimate missed the
+    // peak, the floor and the forced splits still resolve it.
     let tol = (REL_TOL * mass).max(ABS_TOL * area_sum.max(1e-12));
     for i in 1..poly.len() - 1 {
         let t = fan(i);

@@ -15,7 +15,8 @@
 //! Δw·(p − o), a few decimetres, not by Δw times its position in the arena. The origin
 //! moves with the object, so each tick adds (w̄_i − w_i)·Δo to agent i's weighted
 //! entries; these average to zero over the agents (the average still tracks the signals'
-//! exactly) and are a millimetre or so per tick at pushing speed.
+//! exactly) and are a few millimetres per tick at most (the object moves about 6 mm a
+//! tick at the e-puck's top speed).
 
 use crate::P2;
 
