@@ -115,16 +115,12 @@ impl Coverage {
                         .map(|b| Beacon { estimate: b.estimate(), degree: b.degree as usize }),
                 );
                 let degree = self.cell.neighbours.len();
-                let w = match (p.covering_mean, p_o, v_des) {
-                    (true, Some(p_o), Some(v)) => {
-                        potential::covering_weight(here, p_o, v, &field, potential::COVER_BAND_RAD)
-                    }
-                    (true, Some(_), None) => 1.0,
-                    _ => 0.0,
+                let signal = match (p_o, v_des) {
+                    (Some(p_o), Some(v)) => consensus::robot_signal(here, p_o, v, &field, p.covering_mean),
+                    // No object or no target: nothing to cover, the origin does not matter.
+                    _ => consensus::covering_signal(here, 0.0, here),
                 };
-                // Relative to the object (with none, w = 0 and the origin does not matter).
-                let o = p_o.unwrap_or(here);
-                let est = self.consensus.step(consensus::covering_signal(here, w, o), degree, &self.neighbours);
+                let est = self.consensus.step(signal, degree, &self.neighbours);
                 let Some(p_o) = p_o else {
                     return CoverageOutput { wheels: (0.0, 0.0), state: "no_object", distance: None, beacon: None };
                 };

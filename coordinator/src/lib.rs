@@ -60,11 +60,7 @@ fn covering_mean(frame: &WorldFrame, p_o: [f64; 2], v_des: [f64; 2], field: &Fie
     let mut avg = [0.0; 5];
     for r in &frame.robots {
         let p = [r.pose.x, r.pose.y];
-        let s = consensus::covering_signal(
-            p,
-            potential::covering_weight(p, p_o, v_des, field, potential::COVER_BAND_RAD),
-            p_o,
-        );
+        let s = consensus::robot_signal(p, p_o, v_des, field, true);
         for k in 0..5 {
             avg[k] += s[k] / n as f64;
         }
@@ -301,16 +297,18 @@ impl Coordinator {
                     self.track_consensus(frame);
                 }
                 let mut active = active;
-                if let Some(o) = frame.objects.iter().find(|o| o.id == object) {
+                let p_obj = frame.objects.iter().find(|o| o.id == object).map(|o| [o.pose.x, o.pose.y]);
+                if let Some(o) = p_obj {
                     if let Some(t) = targets.get(active) {
-                        if (o.pose.x - t[0]).hypot(o.pose.y - t[1]) < tolerance_m {
+                        if (o[0] - t[0]).hypot(o[1] - t[1]) < tolerance_m {
                             self.reached[active] = Some(frame.time_s);
                             active += 1;
                         }
                     }
                 }
                 let all = active >= targets.len();
-                let stalled = stall_s.filter(|_| !all).and_then(|s| self.stalled_for(frame, object, s));
+                let stalled =
+                    stall_s.filter(|_| !all).zip(p_obj).and_then(|(s, o)| self.stalled_for(o, frame.time_s, s));
                 if !(all || out_of_time || stalled.is_some()) {
                     let kind = self.kind(active);
                     return self.advance(frame, kind, None);
@@ -401,16 +399,13 @@ impl Coordinator {
         self.advance(frame, TaskKind::Done, Some(summary))
     }
 
-    /// `Some(stall_s)` once the object has moved less than `STALL_MOVE_M` for `stall_s`.
-    fn stalled_for(&mut self, frame: &WorldFrame, object: u32, stall_s: f64) -> Option<f64> {
-        let o = frame.objects.iter().find(|o| o.id == object)?;
-        let p = [o.pose.x, o.pose.y];
+    /// `Some(stall_s)` once the object, at `p` at time `t`, has moved less than
+    /// `STALL_MOVE_M` for `stall_s`.
+    fn stalled_for(&mut self, p: [f64; 2], t: f64, stall_s: f64) -> Option<f64> {
         match self.stall_anchor {
-            Some((a, t)) if (p[0] - a[0]).hypot(p[1] - a[1]) < STALL_MOVE_M => {
-                (frame.time_s - t >= stall_s).then_some(stall_s)
-            }
+            Some((a, t0)) if (p[0] - a[0]).hypot(p[1] - a[1]) < STALL_MOVE_M => (t - t0 >= stall_s).then_some(stall_s),
             _ => {
-                self.stall_anchor = Some((p, frame.time_s));
+                self.stall_anchor = Some((p, t));
                 None
             }
         }

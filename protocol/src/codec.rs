@@ -58,11 +58,7 @@ impl RejectCounter {
 }
 
 pub(crate) fn finite(field: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!("{field} is not finite ({v})"))
-    }
+    finite_at(v, || field.to_string())
 }
 
 /// Like [`finite`] for a field whose name is built only if it is needed: the frames are

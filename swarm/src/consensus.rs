@@ -18,6 +18,7 @@
 //! exactly) and are a few millimetres per tick at most (the object moves about 6 mm a
 //! tick at the e-puck's top speed).
 
+use crate::potential::{self, Field};
 use crate::P2;
 
 /// One agent's estimator of the average of a D-dimensional signal.
@@ -66,6 +67,14 @@ impl<const D: usize> Consensus<D> {
 /// `w` (`potential::covering_weight`), relative to the object's centre `o`.
 pub fn covering_signal(p: P2, w: f64, o: P2) -> [f64; 5] {
     [p[0], p[1], w * (p[0] - o[0]), w * (p[1] - o[1]), w]
+}
+
+/// Robot `p`'s [`covering_signal`] for the object at `p_o` pushed along `v_des`: its
+/// covering weight with the covering mean, 0 without. The agents track its average and
+/// the coordinator computes it exactly, from this one definition.
+pub fn robot_signal(p: P2, p_o: P2, v_des: P2, field: &Field, covering: bool) -> [f64; 5] {
+    let w = if covering { potential::covering_weight(p, p_o, v_des, field, potential::COVER_BAND_RAD) } else { 0.0 };
+    covering_signal(p, w, p_o)
 }
 
 /// The mean the swarm steers by, from an estimate of [`covering_signal`]'s average over
