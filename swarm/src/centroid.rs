@@ -114,9 +114,10 @@ fn min_exponent(poly: &[P2], g: &Form) -> f64 {
 const NEGLIGIBLE: f64 = 25.0;
 
 /// The quadrature's error target relative to the cell's mass (as the first pass of the
-/// rule estimates it), and its floor per unit area. With the forced splits above the centroid is then within a nanometre
-/// (`centroid_tolerance` in the tests); the floor alone, the target before, made the
-/// coverage step 2–7× slower for nothing a robot can follow.
+/// rule estimates it), and its floor per unit area. With the forced splits above, the
+/// centroid is then within a nanometre (`centroid_tolerance` in the tests); the floor
+/// alone, the target before, made the coverage step 2–7× slower for nothing a robot
+/// can follow.
 const REL_TOL: f64 = 1e-6;
 const ABS_TOL: f64 = 1e-9;
 
