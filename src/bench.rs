@@ -29,7 +29,7 @@ pub fn grid_scenario(n: usize) -> String {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    mechanics::stats::median_p99(&mut v).0
+    mechanics::stats::median(&mut v)
 }
 
 /// Median wall time of one plant tick (all substeps) with `n` robots driving in circles.

@@ -1,7 +1,7 @@
 //! Zenoh plumbing shared by the role shells: sessions, publishers, and subscribers that
 //! forward raw payloads into one channel per role.
 
-use protocol::session::{self, BusOptions};
+use crate::session::{self, BusOptions};
 use std::time::Duration;
 use tokio::sync::mpsc::UnboundedSender;
 use zenoh::qos::CongestionControl;

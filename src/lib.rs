@@ -6,11 +6,13 @@
 pub mod bench;
 pub mod bus;
 pub mod campaign;
+pub mod harness;
 pub mod launcher;
 pub mod line_tracking;
 pub mod plot;
 pub mod recorder;
 pub mod roles;
 pub mod scene;
+pub mod session;
 
-pub use launcher::{run, RunOptions, RunOutcome};
+pub use launcher::{run, RunOptions, RunOutcome, Transport};

@@ -3,9 +3,9 @@
 
 use clap::{Args, Parser, Subcommand};
 use protocol::keys::Keys;
-use protocol::session::BusOptions;
-use pushswarm::launcher::{self, LaunchError, RunOptions};
+use pushswarm::launcher::{self, LaunchError, RunOptions, Transport};
 use pushswarm::roles::{agent_node, coordinator_node, simulator_node, Clock};
+use pushswarm::session::BusOptions;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -22,7 +22,7 @@ struct Bus {
     #[arg(long)]
     run: String,
     /// Router endpoint(s) to connect to.
-    #[arg(long, default_value = protocol::session::DEFAULT_ENDPOINT)]
+    #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT)]
     connect: Vec<String>,
     /// Zenoh JSON5 config file (TLS, ACL, ...); the endpoints above are applied on top.
     #[arg(long)]
@@ -54,6 +54,10 @@ enum Cmd {
         in_process: bool,
         #[arg(long)]
         realtime: bool,
+        /// `zenoh` (a router and a session per role) or `none` (every core in one
+        /// thread through the codec, no router; lockstep only, same outputs).
+        #[arg(long, value_enum, default_value_t = Transport::Zenoh)]
+        transport: Transport,
         /// Router endpoint to listen on (default: a free TCP port on 127.0.0.1).
         #[arg(long)]
         listen: Option<String>,
@@ -72,6 +76,10 @@ enum Cmd {
         /// the output folder (e.g. of an interrupted campaign).
         #[arg(long)]
         report_only: bool,
+        /// `zenoh` (each run over its own router) or `none` (each run's cores in one
+        /// thread, no router); results.csv is the same either way.
+        #[arg(long, value_enum, default_value_t = Transport::Zenoh)]
+        transport: Transport,
     },
     /// Run the built-in demo scenario.
     Demo {
@@ -103,7 +111,7 @@ enum Cmd {
     },
     /// A standalone Zenoh router for lab set-ups (roles on several hosts).
     Router {
-        #[arg(long, default_value = protocol::session::DEFAULT_ENDPOINT)]
+        #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT)]
         listen: Vec<String>,
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
@@ -198,17 +206,20 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().cmd {
-        Cmd::Run { scenario, out, seed, in_process, realtime, listen, zenoh_config } => run_scenario(RunOptions {
-            scenario,
-            out,
-            seed,
-            in_process,
-            realtime,
-            listen,
-            zenoh_config,
-            progress: true,
-            exe: None,
-        }),
+        Cmd::Run { scenario, out, seed, in_process, realtime, transport, listen, zenoh_config } => {
+            run_scenario(RunOptions {
+                scenario,
+                out,
+                seed,
+                in_process,
+                realtime,
+                transport,
+                listen,
+                zenoh_config,
+                progress: true,
+                exe: None,
+            })
+        }
         Cmd::Demo { out, in_process } => {
             let out = out.unwrap_or_else(|| launcher::default_out("demo"));
             match launcher::write_demo(&out) {
@@ -257,12 +268,12 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(e),
         },
-        Cmd::Campaign { campaign, out, jobs, report_only } => {
+        Cmd::Campaign { campaign, out, jobs, report_only, transport } => {
             let out = out.unwrap_or_else(|| pushswarm::campaign::default_out(&campaign));
             let rows = if report_only {
                 pushswarm::campaign::report(&campaign, &out)
             } else {
-                runtime().block_on(pushswarm::campaign::run(&campaign, &out, jobs))
+                runtime().block_on(pushswarm::campaign::run(&campaign, &out, jobs, transport))
             };
             match rows {
                 Ok(rows) => {

@@ -1,9 +1,9 @@
 //! Garbage on the bus is rejected and counted; the run carries on and succeeds.
 
 use protocol::keys::Keys;
-use protocol::session::BusOptions;
 use pushswarm::bus;
 use pushswarm::roles::{agent_node, coordinator_node, simulator_node, Clock};
+use pushswarm::session::BusOptions;
 use std::time::Duration;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -3,6 +3,7 @@
 
 pub mod coverage;
 pub mod goto;
+pub mod inbox;
 pub mod pose_filter;
 pub mod solo;
 pub mod supervisor;
@@ -22,6 +23,18 @@ pub struct Agent {
     coverage: Coverage,
     scenario: Scenario,
     solo: Option<solo::Solo>,
+    /// The state of the last status sent (see [`Agent::answer`]).
+    last_state: String,
+}
+
+/// Ticks between two status messages when nothing changes (0.5 s at 20 Hz).
+pub const STATUS_EVERY: u64 = 10;
+
+/// What an agent sends for one frame: its command, and a status when it is due.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    pub cmd: WheelCommand,
+    pub status: Option<AgentStatus>,
 }
 
 /// Rounds a wheel speed to the motor's resolution: e-puck steppers take whole steps/s.
@@ -47,6 +60,7 @@ impl Agent {
             ),
             scenario: scenario.clone(),
             solo: None,
+            last_state: String::new(),
         }
     }
 
@@ -66,6 +80,21 @@ impl Agent {
     /// or every few ticks, so the shell asks for it when it sends one.
     pub fn report(&self) -> Option<protocol::PushReport> {
         self.solo.as_ref().map(|s| s.report.clone())
+    }
+
+    /// One tick as it goes on the wire: [`Agent::step`]'s command, and its status when
+    /// the behaviour's state changed or every [`STATUS_EVERY`] ticks (with the pushing
+    /// behaviour's report attached).
+    pub fn answer(&mut self, frame: &WorldFrame, task: &Task, density: Option<&Density>, rejected: u64) -> Answer {
+        let (cmd, mut st) = self.step(frame, task, density, rejected);
+        let status = (st.state != self.last_state || cmd.seq % STATUS_EVERY == 0).then(|| {
+            if st.behaviour == "solo" {
+                st.report = self.report();
+            }
+            self.last_state.clone_from(&st.state);
+            st
+        });
+        Answer { cmd, status }
     }
 
     /// One tick: the command answering `frame` under `task` (and the density of this tick

@@ -32,11 +32,15 @@ pub struct Coordinator {
 /// How far the object must move to count as moving for `task.stall_s`, m.
 const STALL_MOVE_M: f64 = 0.01;
 
+/// Ticks between two publications of an unchanged task (a heartbeat for agents that
+/// join a real-time run late).
+pub const TASK_HEARTBEAT: u64 = 20;
+
 /// What the coordinator publishes after frame k.
 pub struct CoordinatorStep {
     /// Tick k + 1 may run, under this task version.
     pub ack: TickAck,
-    /// The new task, when it changed.
+    /// The task, when it changed, and every [`TASK_HEARTBEAT`] ticks.
     pub task: Option<Task>,
     /// The density of tick k + 1 (swarm task, coordinator-computed mean).
     pub density: Option<Density>,
@@ -232,7 +236,7 @@ impl Coordinator {
         }
         CoordinatorStep {
             ack: TickAck { seq, time_s: seq as f64 * self.sc.time.tick_s, task_version: self.version },
-            task: changed.then(|| self.task(seq)),
+            task: (changed || seq.is_multiple_of(TASK_HEARTBEAT)).then(|| self.task(seq)),
             density: if summary.is_none() { self.density_for(frame, seq) } else { None },
             summary,
         }

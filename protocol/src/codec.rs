@@ -52,6 +52,12 @@ impl RejectCounter {
         }
     }
 
+    /// Counts and logs a message that decoded but does not fit the run.
+    pub fn reject(&self, key: &str, reason: &str) {
+        let n = self.count.fetch_add(1, Ordering::Relaxed) + 1;
+        tracing::warn!(key, reason, rejected_total = n, "rejected message");
+    }
+
     pub fn count(&self) -> u64 {
         self.count.load(Ordering::Relaxed)
     }

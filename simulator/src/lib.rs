@@ -3,15 +3,17 @@
 //! through tyres with a bounded grip; objects slide with Coulomb friction over their
 //! footprint. The plant is independent of the controllers' models.
 //!
-//! Also here: the motion-capture stand-in (noise, latency) and the lockstep clock logic,
-//! both pure (no transport, no clock reads).
+//! Also here: the motion-capture stand-in (noise, latency), the lockstep clock logic and
+//! the simulator role's core ([`Simulator`]), all pure (no transport, no clock reads).
 
 pub mod bodies;
 pub mod lockstep;
 pub mod mocap;
 pub mod plant;
+pub mod role;
 pub mod traction;
 
 pub use lockstep::Lockstep;
 pub use mocap::Mocap;
 pub use plant::Plant;
+pub use role::Simulator;

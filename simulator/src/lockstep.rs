@@ -79,6 +79,16 @@ impl Lockstep {
         }
     }
 
+    /// Live robots that have not answered this tick.
+    pub fn unanswered(&self) -> Vec<u32> {
+        self.live.iter().filter(|r| !self.answered.contains(r)).copied().collect()
+    }
+
+    /// Whether the coordinator has acknowledged this tick.
+    pub fn acknowledged(&self) -> bool {
+        self.coordinator_done
+    }
+
     pub fn gate(&mut self, now: f64) -> Gate {
         let all = self.live.iter().all(|r| self.answered.contains(r));
         if all && self.coordinator_done {
@@ -86,8 +96,7 @@ impl Lockstep {
         }
         if now - self.started_at >= self.timeout_s {
             self.timeouts += 1;
-            let missing = self.live.iter().filter(|r| !self.answered.contains(r)).copied().collect();
-            return Gate::Step { missing };
+            return Gate::Step { missing: self.unanswered() };
         }
         Gate::Wait
     }

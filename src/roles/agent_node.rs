@@ -1,35 +1,29 @@
-//! The `agent` role: one robot's behaviour over the bus.
+//! The `agent` role's Zenoh shell: decodes frames, tasks and densities into the agent's
+//! [`agent::inbox::Inbox`], answers each frame it makes ready through
+//! [`agent::Agent::answer`], and publishes the command and status.
 //!
-//! The behaviour runs inside the frame and task subscribers' callbacks: a frame is
-//! answered on the thread that received it, without a hop through another runtime, which
-//! matters when twenty such processes share two cores. The exception is a behaviour that
-//! may think for seconds in one tick (single-robot pushing plans inside a step): its
-//! frames go to a worker thread, so that Zenoh's own threads never block (a blocked
-//! callback let sessions' transports close while a plan was computed).
+//! The behaviour runs inside the subscribers' callbacks: a frame is answered on the
+//! thread that received it, without a hop through another runtime, which matters when
+//! twenty such processes share two cores. The exception is a behaviour that may think
+//! for seconds in one tick (single-robot pushing plans inside a step): its frames go to
+//! a worker thread, so that Zenoh's own threads never block (a blocked callback let
+//! sessions' transports close while a plan was computed).
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
-use agent::Agent;
+use agent::inbox::Inbox;
+use agent::{Agent, Answer};
 use protocol::keys::Keys;
-use protocol::{encode, Density, RejectCounter, Task, WorldFrame};
+use protocol::{encode, Density, RejectCounter, RunSummary, Task, WorldFrame};
 use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
-
-/// Ticks between two status messages when nothing changes (0.5 s at 20 Hz).
-pub const STATUS_EVERY: u64 = 10;
 
 struct State {
     agent: Arc<Mutex<Agent>>,
     /// The worker thread for slow steps, fed (frame, task, rejected count).
     slow: std::sync::mpsc::Sender<(WorldFrame, Task, u64)>,
-    clock: Clock,
-    /// Recent tasks by version (lockstep frames name the version they run under).
-    tasks: std::collections::BTreeMap<u64, Task>,
-    pending: Option<WorldFrame>,
-    /// Recent densities by tick (swarm task, coordinator-computed mean).
-    densities: std::collections::BTreeMap<u64, Density>,
-    last_state: String,
+    inbox: Inbox,
     answered: u64,
     cmd: Publisher<'static>,
     status: Publisher<'static>,
@@ -40,86 +34,50 @@ struct State {
 impl State {
     fn on_frame(&mut self, key: &str, bytes: &[u8]) {
         if let Some(f) = self.rejects.decode::<WorldFrame>(key, bytes) {
-            if self.pending.as_ref().is_none_or(|p| f.seq > p.seq) {
-                self.pending = Some(f);
-            }
+            self.inbox.frame(f);
             self.act();
         }
     }
 
     fn on_task(&mut self, key: &str, bytes: &[u8]) {
         if let Some(t) = self.rejects.decode::<Task>(key, bytes) {
-            self.tasks.insert(t.version, t);
-            while self.tasks.len() > 4 {
-                self.tasks.pop_first();
-            }
+            self.inbox.task(t);
             self.act();
         }
     }
 
     fn on_density(&mut self, key: &str, bytes: &[u8]) {
         if let Some(d) = self.rejects.decode::<Density>(key, bytes) {
-            self.densities.insert(d.seq, d);
-            while self.densities.len() > 8 {
-                self.densities.pop_first();
-            }
+            self.inbox.density(d);
             self.act();
         }
     }
 
-    /// Lockstep: frame k is answered under exactly the task version it names (the one
-    /// the coordinator computed from frame k − 1), so every run sees the same inputs.
-    /// Real time: the newest frame under the newest task.
     fn act(&mut self) {
-        let Some(f) = &self.pending else { return };
-        let t = match self.clock {
-            Clock::Lockstep => self.tasks.get(&f.task_version),
-            Clock::Realtime => self.tasks.last_key_value().map(|(_, t)| t),
-        };
-        let Some(t) = t else { return };
-        // A swarm task with the coordinator's mean also needs the density of this tick.
-        let d = if Agent::needs_density(t) {
-            let d = match self.clock {
-                Clock::Lockstep => self.densities.get(&f.seq),
-                Clock::Realtime => self.densities.last_key_value().map(|(_, d)| d),
-            };
-            match d {
-                Some(d) => Some(d),
-                None => return,
-            }
-        } else {
-            None
-        };
-        if Agent::may_think_long(t) {
-            let job = (f.clone(), t.clone(), self.rejects.count());
-            self.pending = None;
+        let rejected = self.rejects.count();
+        let Some(r) = self.inbox.take() else { return };
+        if Agent::may_think_long(r.task) {
+            let job = (r.frame, r.task.clone(), rejected);
             if self.slow.send(job).is_err() {
                 self.error.get_or_insert_with(|| "the agent's worker thread is gone".into());
             }
             return;
         }
-        let step = match self.agent.lock() {
-            Ok(mut a) => a.step(f, t, d, self.rejects.count()),
+        let answer = match self.agent.lock() {
+            Ok(mut a) => a.answer(&r.frame, r.task, r.density, rejected),
             Err(_) => {
                 self.error.get_or_insert_with(|| "agent poisoned".into());
                 return;
             }
         };
-        self.pending = None;
-        self.publish(step);
+        self.publish(answer);
     }
 
-    fn publish(&mut self, (c, mut st): (protocol::WheelCommand, protocol::AgentStatus)) {
-        let seq = c.seq;
+    fn publish(&mut self, a: Answer) {
         self.answered += 1;
-        let mut r = self.cmd.put(encode(&c)).wait();
-        // Status goes out when the behaviour's state changes, and every STATUS_EVERY ticks.
-        if r.is_ok() && (st.state != self.last_state || seq % STATUS_EVERY == 0) {
-            if st.behaviour == "solo" {
-                st.report = self.agent.lock().ok().and_then(|a| a.report());
-            }
-            r = self.status.put(encode(&st)).wait();
-            self.last_state = st.state;
+        let mut r = self.cmd.put(encode(&a.cmd)).wait();
+        if let (Ok(()), Some(st)) = (&r, &a.status) {
+            r = self.status.put(encode(st)).wait();
         }
         if let Err(e) = r {
             self.error.get_or_insert_with(|| format!("cannot publish: {e}"));
@@ -143,11 +101,7 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     let state = Arc::new(Mutex::new(State {
         agent: agent.clone(),
         slow: slow_tx,
-        clock,
-        tasks: Default::default(),
-        pending: None,
-        densities: Default::default(),
-        last_state: String::new(),
+        inbox: Inbox::new(clock),
         answered: 0,
         cmd: bus::publisher(&s, keys.cmd(id)).await?,
         status: bus::publisher(&s, keys.status(id)).await?,
@@ -157,12 +111,12 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     let worker_state = state.clone();
     std::thread::Builder::new().name(format!("agent-{id}-worker")).spawn(move || {
         while let Ok((f, t, rejected)) = slow_rx.recv() {
-            let step = match agent.lock() {
-                Ok(mut a) => a.step(&f, &t, None, rejected),
+            let answer = match agent.lock() {
+                Ok(mut a) => a.answer(&f, &t, None, rejected),
                 Err(_) => break,
             };
             match worker_state.lock() {
-                Ok(mut g) => g.publish(step),
+                Ok(mut g) => g.publish(answer),
                 Err(_) => break,
             }
         }
@@ -171,7 +125,22 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
     let _densities = bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?;
-    let _summary = bus::forward(&s, keys.summary(), done_tx, |_, _| ()).await?;
+    // Only a summary that decodes ends the agent.
+    let summary_state = state.clone();
+    let _summary = s
+        .declare_subscriber(keys.summary())
+        .callback(move |sample| {
+            let key = sample.key_expr().as_str();
+            let ok = summary_state
+                .lock()
+                .ok()
+                .and_then(|g| g.rejects.decode::<RunSummary>(key, &sample.payload().to_bytes()))
+                .is_some();
+            if ok {
+                let _ = done_tx.send(());
+            }
+        })
+        .await?;
     let _alive = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
     done_rx.recv().await;
     let g = state.lock().map_err(|_| "agent state poisoned")?;

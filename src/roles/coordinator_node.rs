@@ -12,9 +12,6 @@ use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
-/// Ticks between two task heartbeats (for agents that join a real-time run late).
-pub const TASK_HEARTBEAT: u64 = 20;
-
 struct State {
     c: Coordinator,
     rejects: RejectCounter,
@@ -41,12 +38,8 @@ impl State {
         if let Some(s) = &step.summary {
             r = r.and(self.summary.put(encode(s)).wait());
         }
-        match step.task {
-            Some(t) => r = r.and(self.task.put(encode(&t)).wait()),
-            None if step.ack.seq.is_multiple_of(TASK_HEARTBEAT) => {
-                r = r.and(self.task.put(encode(&self.c.task(step.ack.seq))).wait())
-            }
-            None => {}
+        if let Some(t) = &step.task {
+            r = r.and(self.task.put(encode(t)).wait());
         }
         if let Some(d) = &step.density {
             r = r.and(self.density.put(encode(d)).wait());

@@ -1,0 +1,97 @@
+//! results.csv holds what the runs did, every column a function of scenario and seed,
+//! so the same campaign gives the same file over any transport; timing.csv holds the
+//! wall-clock figures of the same runs (wall time, planning and MPC solve times).
+
+use super::{metric, Row};
+use std::fmt::Write;
+use std::path::Path;
+
+/// Single-robot pushing figures written to results.csv when a run has them.
+const PUSH_COLUMNS: [&str; 7] = [
+    "final_position_error_m",
+    "final_orientation_error_rad",
+    "measured_final_position_error_m",
+    "measured_final_orientation_error_rad",
+    "pushes",
+    "side_changes",
+    "replans",
+];
+
+/// Wall-clock figures of a pushing run, in timing.csv.
+const PUSH_TIMING_COLUMNS: [&str; 3] = ["planning_time_s", "mpc_solve_median_ms", "mpc_solve_p99_ms"];
+
+const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or(String::new(), |v| format!("{v:.digits$}"))
+}
+
+fn write(path: &Path, s: String) -> Result<(), String> {
+    std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// results.csv: one row per run; an error row keeps the columns.
+pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
+    let targets =
+        rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
+    let mut s = String::from("scenario,seed,success,reason,sim_time_s,total_time_s,delta_s");
+    for k in CONSENSUS_COLUMNS.iter().chain(&PUSH_COLUMNS) {
+        let _ = write!(s, ",{k}");
+    }
+    for i in 1..=targets {
+        let _ = write!(s, ",target_{i}_s");
+    }
+    s.push('\n');
+    for r in rows {
+        match &r.outcome {
+            Ok(o) => {
+                let m = &o.summary;
+                let _ = write!(
+                    s,
+                    "{},{},{},\"{}\",{:.3},{},{}",
+                    r.scenario,
+                    r.seed,
+                    m.success,
+                    m.reason.replace('"', "'"),
+                    m.sim_time_s,
+                    opt(metric(o, "total_time_s"), 3),
+                    opt(metric(o, "delta_s"), 3),
+                );
+                for k in CONSENSUS_COLUMNS {
+                    let _ = write!(s, ",{}", opt(metric(o, k), 3));
+                }
+                for k in PUSH_COLUMNS {
+                    let _ = write!(s, ",{}", opt(metric(o, k), 5));
+                }
+                for i in 0..targets {
+                    let _ = write!(s, ",{}", opt(m.targets.get(i).and_then(|t| t.reached_at_s), 3));
+                }
+            }
+            Err(e) => {
+                let _ = write!(s, "{},{},false,\"error: {}\",,,", r.scenario, r.seed, e.replace('"', "'"));
+                s += &",".repeat(CONSENSUS_COLUMNS.len() + PUSH_COLUMNS.len() + targets);
+            }
+        }
+        s.push('\n');
+    }
+    write(path, s)
+}
+
+/// timing.csv: the wall-clock figures, one row per run that ended.
+pub(super) fn timing(path: &Path, rows: &[Row]) -> Result<(), String> {
+    let mut s = String::from("scenario,seed,processes,wall_time_s");
+    for k in PUSH_TIMING_COLUMNS {
+        let _ = write!(s, ",{k}");
+    }
+    s.push('\n');
+    for r in rows {
+        if let Ok(o) = &r.outcome {
+            let _ = write!(s, "{},{},{},{:.3}", r.scenario, r.seed, o.summary.processes, o.summary.wall_time_s);
+            for k in PUSH_TIMING_COLUMNS {
+                let _ = write!(s, ",{}", opt(metric(o, k), 5));
+            }
+            s.push('\n');
+        }
+    }
+    write(path, s)
+}

@@ -1,0 +1,209 @@
+//! The campaign's Markdown tables: times per scenario, times by swarm size, and thesis
+//! Table 2.1 beside ours.
+
+use super::{metric, Row};
+use crate::launcher::RunOutcome;
+use mechanics::stats::median;
+
+/// Thesis Table 2.1: per scenario, position error avg, σ, max [m] and orientation error
+/// mean, σ, max [rad] of the real-robot tests (reference values, not our results).
+pub const THESIS_TABLE_2_1: [(&str, [f64; 6]); 9] = [
+    ("ch2-s1", [0.0130, 0.0072, 0.0200, 0.0456, 0.0146, 0.0622]),
+    ("ch2-s2", [0.0269, 0.0274, 0.0585, 0.0698, 0.0435, 0.0985]),
+    ("ch2-s3", [0.0114, 0.0113, 0.0292, 0.0365, 0.0178, 0.0476]),
+    ("ch2-s4", [0.0216, 0.0046, 0.0268, 0.0120, 0.0145, 0.0284]),
+    ("ch2-s5", [0.0313, 0.0028, 0.0333, 0.0090, 0.0050, 0.0126]),
+    ("ch2-s6", [0.0195, 0.0055, 0.0246, 0.0099, 0.0062, 0.0168]),
+    ("ch2-s7", [0.0045, 0.0019, 0.0065, 0.0261, 0.0216, 0.0402]),
+    ("ch2-s8", [0.0193, 0.0086, 0.0254, 0.0461, 0.0149, 0.0566]),
+    ("ch2-s9", [0.0092, 0.0058, 0.0150, 0.0117, 0.0128, 0.0314]),
+];
+
+fn mean_sd_max(v: &[f64]) -> [f64; 3] {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    [m, sd, v.iter().cloned().fold(0.0, f64::max)]
+}
+
+/// Table 2.1 of our runs beside the thesis's: final position and orientation errors
+/// (avg, σ, max) per scenario, over the runs that executed their plan (for summaries
+/// without `plan_executed`, told by their reason).
+pub fn table_2_1(rows: &[Row]) -> Option<String> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        let has = r.outcome.as_ref().is_ok_and(|o| metric(o, "final_position_error_m").is_some());
+        if has && !names.contains(&r.scenario.as_str()) {
+            names.push(&r.scenario);
+        }
+    }
+    if names.is_empty() {
+        return None;
+    }
+    let mut t = String::from(
+        "| scenario | runs | success | position error avg / σ / max [m] | thesis | orientation error avg / σ / max [rad] | thesis | pushes / side changes / planning [s], medians |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let (mut all_p, mut all_o) = (Vec::new(), Vec::new());
+    for n in names {
+        let mine: Vec<&RunOutcome> =
+            rows.iter().filter(|r| r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).collect();
+        let ok = mine.iter().filter(|o| o.summary.success).count();
+        // Errors over the runs that executed their plan (as the thesis's table counts the
+        // tests that ran); runs whose behaviour failed are counted in `success` only.
+        let executed: Vec<&&RunOutcome> = mine
+            .iter()
+            .filter(|o| match metric(o, "plan_executed") {
+                Some(v) => v == 1.0,
+                None => o.summary.reason.starts_with("plan executed") || o.summary.success,
+            })
+            .collect();
+        let p: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_position_error_m")).collect();
+        let q: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_orientation_error_rad")).collect();
+        all_p.extend(&p);
+        all_o.extend(&q);
+        let (a, b) = (mean_sd_max(&p), mean_sd_max(&q));
+        let th = THESIS_TABLE_2_1.iter().find(|(s, _)| *s == n).map(|(_, v)| *v);
+        let thp = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[0], v[1], v[2]));
+        let tho = th.map_or("–".into(), |v| format!("{:.4} / {:.4} / {:.4}", v[3], v[4], v[5]));
+        let med = |k: &str| median(&mut mine.iter().filter_map(|o| metric(o, k)).collect::<Vec<_>>());
+        let extra = format!("{} / {} / {:.1}", med("pushes"), med("side_changes"), med("planning_time_s"));
+        let three = |v: &[f64], m: [f64; 3]| {
+            if v.is_empty() {
+                "– (no run executed its plan)".to_string()
+            } else {
+                format!("{:.4} / {:.4} / {:.4}", m[0], m[1], m[2])
+            }
+        };
+        t += &format!(
+            "| {n} | {} | {ok} | {} | {thp} | {} | {tho} | {extra} |\n",
+            mine.len(),
+            three(&p, a),
+            three(&q, b)
+        );
+    }
+    let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
+    t += &format!("| all | | | mean {:.4} | mean 0.0174 | mean {:.4} | mean 0.0296 | |\n", a[0], b[0]);
+    Some(t)
+}
+
+/// The consensus error's columns (empty without `mean = "consensus"`): the mean over
+/// ticks of the worst agent's error, its 99th percentile and its maximum.
+/// The console table: per scenario, successes and the median time to every target,
+/// then Table 2.1 when the runs are single-robot pushing.
+pub fn table(rows: &[Row]) -> String {
+    let mut t = time_table(rows);
+    if let Some(s) = size_table(rows) {
+        t += "\n";
+        t += &s;
+    }
+    if let Some(t21) = table_2_1(rows) {
+        t += "\n";
+        t += &t21;
+    }
+    t
+}
+
+fn time_table(rows: &[Row]) -> String {
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        if !names.contains(&r.scenario.as_str()) {
+            names.push(&r.scenario);
+        }
+    }
+    let mut t = String::from(
+        "| scenario | runs | success | median time to all targets [s] | median δ [s] |\n|---|---|---|---|---|\n",
+    );
+    for n in names {
+        let mine: Vec<&Row> = rows.iter().filter(|r| r.scenario == n).collect();
+        let ok: Vec<&RunOutcome> =
+            mine.iter().filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).collect();
+        let med = |mut v: Vec<f64>| if v.is_empty() { "–".to_string() } else { format!("{:.1}", median(&mut v)) };
+        let times = ok.iter().filter_map(|o| metric(o, "total_time_s")).collect();
+        let deltas = ok.iter().filter_map(|o| metric(o, "delta_s")).collect();
+        let done = mine.iter().filter(|r| r.outcome.is_ok()).count();
+        let runs = if done == mine.len() { done.to_string() } else { format!("{done} (of {})", mine.len()) };
+        t += &format!("| {n} | {runs} | {} | {} | {} |\n", ok.len(), med(times), med(deltas));
+    }
+    t
+}
+
+/// Swarm campaigns (thesis Fig. 4.8): the median time to every target by swarm size,
+/// over every scenario of that size; a run that failed counts as slower than any
+/// success, so failures raise the median rather than drop out of it. None when the
+/// runs have no times or one size only.
+pub fn size_table(rows: &[Row]) -> Option<String> {
+    if !rows.iter().any(|r| r.outcome.as_ref().is_ok_and(|o| metric(o, "total_time_s").is_some())) {
+        return None;
+    }
+    let mut sizes: Vec<usize> = rows.iter().map(|r| r.robots).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if sizes.len() < 2 {
+        return None;
+    }
+    let mut t = String::from("| robots | runs | success | median time to all targets [s] |\n|---|---|---|---|\n");
+    for n in sizes {
+        let mine: Vec<&Row> = rows.iter().filter(|r| r.robots == n).collect();
+        let mut times: Vec<f64> = mine
+            .iter()
+            .map(|r| match &r.outcome {
+                Ok(o) if o.summary.success => metric(o, "total_time_s").unwrap_or(f64::INFINITY),
+                _ => f64::INFINITY,
+            })
+            .collect();
+        let ok = times.iter().filter(|t| t.is_finite()).count();
+        let m = median(&mut times);
+        let m = if m.is_finite() { format!("{m:.1}") } else { "– (half or more failed)".into() };
+        t += &format!("| {n} | {} | {ok} | {m} |\n", mine.len());
+    }
+    Some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn row(robots: usize, time: Option<f64>) -> Row {
+        // As in the runs: a failed swarm run has no total time.
+        let mut metrics = serde_json::Map::new();
+        if let Some(t) = time {
+            metrics.insert("total_time_s".into(), t.into());
+        }
+        let summary = protocol::RunSummary {
+            scenario: format!("s-{robots}"),
+            seed: 1,
+            success: time.is_some(),
+            reason: String::new(),
+            sim_time_s: time.unwrap_or(600.0),
+            wall_time_s: 1.0,
+            ticks: 1,
+            robots: robots as u32,
+            processes: 1,
+            targets: Vec::new(),
+            metrics,
+        };
+        let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None });
+        Row { scenario: format!("s-{robots}"), robots, seed: 1, outcome }
+    }
+
+    #[test]
+    fn size_table_takes_true_medians_and_counts_failures_as_slowest() {
+        let rows = vec![
+            row(8, Some(200.0)),
+            row(8, Some(100.0)),
+            row(8, None),
+            row(8, Some(150.0)),
+            row(20, Some(90.0)),
+            row(20, None),
+            row(20, None),
+            row(12, None),
+        ];
+        let t = size_table(&rows).expect("two sizes");
+        // 8 robots: 100, 150, 200, failed → (150 + 200) / 2; 20 robots: two of three failed.
+        assert!(t.contains("| 8 | 4 | 3 | 175.0 |"), "{t}");
+        assert!(t.contains("| 20 | 3 | 1 | – (half or more failed) |"), "{t}");
+        assert!(t.contains("| 12 | 1 | 0 | – (half or more failed) |"), "a size with no success is listed: {t}");
+        assert!(size_table(&rows[..4]).is_none(), "one size: no table");
+    }
+}

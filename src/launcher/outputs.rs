@@ -1,0 +1,72 @@
+//! A run's outputs, whatever carried it: `run.mcap` closed, `summary.json` completed with
+//! the launcher's figures and the plant's true final poses, `trajectories.svg`, and the
+//! console's closing table.
+
+use super::{other, LaunchError, Ran, RunOutcome};
+use protocol::{RunSummary, Scenario, SimStats};
+use std::path::Path;
+
+/// Closes the recording and writes the outputs of a run that ended.
+pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<RunOutcome, LaunchError> {
+    let (trajectories, summary, stats) = ran.recorder.finish().map_err(other("finishing run.mcap"))?;
+    if let Some(f) = ran.failure {
+        return Err(LaunchError::Other(format!("run {run} failed: {f}")));
+    }
+    let mut summary = summary.ok_or_else(|| LaunchError::Other("no summary".into()))?;
+    summary.wall_time_s = ran.wall_s;
+    summary.processes = ran.processes;
+    if let Some(s) = &stats {
+        let v = serde_json::to_value(s).map_err(other("stats"))?;
+        summary.metrics.insert("simulator".into(), v);
+        true_push_errors(sc, s, &mut summary);
+    }
+    let json = serde_json::to_string_pretty(&summary).map_err(other("summary"))?;
+    std::fs::write(out.join("summary.json"), json).map_err(other("cannot write summary.json"))?;
+    crate::plot::trajectories_svg(&out.join("trajectories.svg"), sc, &trajectories).map_err(other("plot"))?;
+    Ok(RunOutcome { summary, out_dir: out.to_path_buf(), stats })
+}
+
+/// A push task's final errors from the plant's true object pose, the coordinator's (from
+/// the noisy motion capture, one frame) kept as `measured_final_*`.
+fn true_push_errors(sc: &Scenario, stats: &SimStats, summary: &mut RunSummary) {
+    let protocol::scenario::TaskSpec::Push { object, target, .. } = &sc.task else { return };
+    let Some(o) = stats.final_objects.get(*object as usize) else { return };
+    let m = &mut summary.metrics;
+    for k in ["final_position_error_m", "final_orientation_error_rad"] {
+        if let Some(v) = m.remove(k) {
+            m.insert(format!("measured_{k}"), v);
+        }
+    }
+    let (pos, rot) = mechanics::kinematics::pose_error([o.x, o.y, o.theta], *target);
+    m.insert("final_position_error_m".into(), serde_json::json!(pos));
+    m.insert("final_orientation_error_rad".into(), serde_json::json!(rot));
+}
+
+/// The console's closing table.
+pub fn table(o: &RunOutcome) -> String {
+    let s = &o.summary;
+    let mut t = String::new();
+    let row = |t: &mut String, k: &str, v: String| t.push_str(&format!("  {k:<12} {v}\n"));
+    row(&mut t, "scenario", format!("{} (seed {})", s.scenario, s.seed));
+    row(&mut t, "result", format!("{} ({})", if s.success { "SUCCESS" } else { "FAILURE" }, s.reason));
+    let reached = s.targets.iter().filter(|t| t.reached_at_s.is_some()).count();
+    row(&mut t, "targets", format!("{reached}/{} reached", s.targets.len()));
+    row(&mut t, "time", format!("{:.2} s simulated in {:.2} s wall, {} ticks", s.sim_time_s, s.wall_time_s, s.ticks));
+    row(&mut t, "robots", format!("{} in {} OS processes", s.robots, s.processes));
+    if let Some(st) = &o.stats {
+        row(&mut t, "speed", format!("{:.0} ticks/s, {:.1}x real time", st.ticks_per_s, st.real_time_factor));
+        row(
+            &mut t,
+            "round trip",
+            format!(
+                "median {:.2} ms, p99 {:.2} ms (frame -> every command)",
+                st.round_trip_median_ms, st.round_trip_p99_ms
+            ),
+        );
+    }
+    if let Some(e) = s.metrics.get("final_position_error_max_m").and_then(|v| v.as_f64()) {
+        row(&mut t, "final error", format!("max {:.4} m", e));
+    }
+    row(&mut t, "outputs", format!("{}/{{summary.json, run.mcap, trajectories.svg}}", o.out_dir.display()));
+    t
+}
