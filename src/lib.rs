@@ -11,6 +11,7 @@ pub mod launcher;
 pub mod line_tracking;
 pub mod plot;
 pub mod recorder;
+pub mod replay;
 pub mod roles;
 pub mod scene;
 pub mod session;

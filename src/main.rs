@@ -139,6 +139,22 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         out: PathBuf,
     },
+    /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
+    /// their outputs with the recorded ones, byte for byte; prints the first difference.
+    /// Exit 0 when identical, 1 when they differ.
+    ///
+    /// Example: `pushswarm replay runs/goto-8-1700000000000/run.mcap --robot 3`
+    Replay {
+        /// The run's recording.
+        mcap: PathBuf,
+        /// Replay only this robot's agent.
+        #[arg(long)]
+        robot: Option<u32>,
+        /// Replay against this scenario file instead of the recorded scenario (with the
+        /// recorded seed), to see where a changed parameter departs from the run.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
     /// Write the JSON Schemas of every message into a folder.
     Schema { dir: PathBuf },
 }
@@ -319,12 +335,39 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Cmd::Replay { mcap, robot, scenario } => replay(&mcap, robot, scenario.as_deref()),
         Cmd::Schema { dir } => {
             if let Err(e) = write_schemas(&dir) {
                 return fail(e);
             }
             ExitCode::SUCCESS
         }
+    }
+}
+
+fn replay(mcap: &std::path::Path, robot: Option<u32>, scenario: Option<&std::path::Path>) -> ExitCode {
+    let scenario = match scenario.map(|p| protocol::scenario::load(p)).transpose() {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    match pushswarm::replay::replay(mcap, &pushswarm::replay::ReplayOptions { robot, scenario }) {
+        Ok(r) => {
+            println!(
+                "{} outputs compared, {} differ, {} recorded but not replayed, {} replayed after the recording ended",
+                r.compared, r.differing, r.missing, r.unrecorded
+            );
+            match &r.first {
+                Some(d) => {
+                    println!("first difference: {d}");
+                    ExitCode::from(1)
+                }
+                None => {
+                    println!("identical");
+                    ExitCode::SUCCESS
+                }
+            }
+        }
+        Err(e) => fail(e),
     }
 }
 

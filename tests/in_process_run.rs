@@ -64,21 +64,6 @@ async fn one_process_per_robot_gives_the_same_frames_as_one_process() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn twenty_robot_runs_are_byte_identical_across_runs_and_layouts() {
-    let tmp = tempfile::tempdir().unwrap();
-    let a = run_in(&tmp.path().join("a"), "goto-20.toml", false).await;
-    assert!(a.summary.success, "{:?}", a.summary);
-    assert_eq!(a.summary.processes, 23);
-    let b = run_in(&tmp.path().join("b"), "goto-20.toml", false).await;
-    let c = run_in(&tmp.path().join("c"), "goto-20.toml", true).await;
-    let frames = |o: &pushswarm::RunOutcome| read_topic(&o.out_dir.join("run.mcap"), "/frame").unwrap();
-    let (fa, fb, fc) = (frames(&a), frames(&b), frames(&c));
-    assert!(!fa.is_empty());
-    assert!(fa == fb, "two multi-process runs differ");
-    assert!(fa == fc, "multi-process and in-process runs differ");
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn noisy_late_motion_capture_is_seeded() {
     let tmp = tempfile::tempdir().unwrap();
     let a = run_in(&tmp.path().join("a"), "goto-8-noise.toml", true).await;

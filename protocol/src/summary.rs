@@ -31,3 +31,8 @@ pub struct RunSummary {
     /// Behaviour-specific figures: errors, times, δ.
     pub metrics: serde_json::Map<String, serde_json::Value>,
 }
+
+/// The run metrics that are wall-clock figures (they differ between two runs of the same
+/// scenario and seed); every other metric is a function of scenario and seed.
+pub const WALL_CLOCK_METRICS: [&str; 4] =
+    ["planning_time_s", "mpc_solve_median_ms", "mpc_solve_p99_ms", "mpc_solve_max_ms"];

@@ -1,0 +1,307 @@
+//! `pushswarm replay RUN.mcap`: re-runs fresh agent and coordinator cores over the
+//! inputs a run recorded and compares their outputs with the recorded ones, byte for
+//! byte (copper-rs's resimulation and dora-rs's recorded-input tests are the models).
+//!
+//! Each agent gets the recorded frames, tasks and densities in file order through its
+//! own [`Inbox`], so it answers each frame under the inputs that frame named whatever
+//! order the recorder saw them in; its commands are compared with the recorded ones of
+//! the same robot and tick, its statuses likewise. The coordinator gets the recorded
+//! frames and statuses; its acknowledgements, tasks, densities and summary are compared.
+//!
+//! Wall-clock figures differ between any two runs and are blanked on both sides before
+//! comparing: a status's planning and MPC solve times, and the summary's metrics named
+//! in [`protocol::WALL_CLOCK_METRICS`]. An output that the recording does not hold
+//! because the run ended (an answer to the final frame, sent as the recorder closed) is
+//! counted, not a difference.
+
+use agent::inbox::Inbox;
+use agent::Agent;
+use coordinator::Coordinator;
+use protocol::keys::Keys;
+use protocol::{decode, encode, AgentStatus, Clock, Density, RunSummary, Scenario, Task, TickAck, WorldFrame};
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+
+/// Which cores to re-run.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// Only this robot's agent (and not the coordinator).
+    pub robot: Option<u32>,
+    /// Replay against this scenario instead of the recorded one (a changed parameter:
+    /// where does the run depart from the recording?).
+    pub scenario: Option<Scenario>,
+}
+
+/// The first output that differs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// The tick of the frame the output answers.
+    pub tick: u64,
+    /// `agent N` or `coordinator`.
+    pub role: String,
+    pub topic: String,
+    pub recorded: String,
+    pub replayed: String,
+}
+
+impl std::fmt::Display for Difference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "tick {}: {} on {}\n  recorded: {}\n  replayed: {}",
+            self.tick, self.role, self.topic, self.recorded, self.replayed
+        )
+    }
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayReport {
+    /// Outputs compared with a recorded one.
+    pub compared: u64,
+    /// Outputs that differed.
+    pub differing: u64,
+    /// Replayed outputs the recording does not hold (the run ended first).
+    pub unrecorded: u64,
+    /// Recorded outputs that the replay did not produce.
+    pub missing: u64,
+    /// The earliest difference by tick.
+    pub first: Option<Difference>,
+}
+
+impl ReplayReport {
+    pub fn identical(&self) -> bool {
+        self.differing == 0 && self.missing == 0
+    }
+
+    fn differ(&mut self, d: Difference) {
+        self.differing += 1;
+        if self.first.as_ref().is_none_or(|f| d.tick < f.tick) {
+            self.first = Some(d);
+        }
+    }
+
+    fn compare(&mut self, tick: u64, role: &str, topic: &str, recorded: Option<Vec<u8>>, replayed: &[u8]) {
+        match recorded {
+            None => self.unrecorded += 1,
+            Some(r) => {
+                self.compared += 1;
+                if r != replayed {
+                    self.differ(Difference {
+                        tick,
+                        role: role.into(),
+                        topic: topic.into(),
+                        recorded: String::from_utf8_lossy(&r).into(),
+                        replayed: String::from_utf8_lossy(replayed).into(),
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// One message of a recording.
+struct Recorded {
+    topic: String,
+    data: Vec<u8>,
+}
+
+/// The scenario and messages of a recording, and the run's keys.
+fn read(path: &Path) -> Result<(Scenario, Keys, Vec<Recorded>), String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let err = |e: mcap::McapError| format!("{}: {e}", path.display());
+    let summary =
+        mcap::Summary::read(&bytes).map_err(err)?.ok_or_else(|| format!("{}: no summary section", path.display()))?;
+    let mut scenario = None;
+    for idx in summary.metadata_indexes.iter().filter(|i| i.name == "scenario") {
+        let m = mcap::read::metadata(&bytes, idx).map_err(err)?;
+        if let Some(json) = m.metadata.get("json") {
+            scenario = Some(serde_json::from_str::<Scenario>(json).map_err(|e| format!("recorded scenario: {e}"))?);
+        }
+    }
+    let scenario = scenario.ok_or_else(|| format!("{}: no recorded scenario", path.display()))?;
+    let mut msgs = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(err)? {
+        let m = m.map_err(err)?;
+        msgs.push(Recorded { topic: m.channel.topic.clone(), data: m.data.into_owned() });
+    }
+    let run = msgs
+        .iter()
+        .find_map(|m| m.topic.strip_suffix("/frame").and_then(|r| r.strip_prefix("pushswarm/")))
+        .ok_or_else(|| format!("{}: no frames recorded", path.display()))?;
+    Ok((scenario, Keys::new(run)?, msgs))
+}
+
+/// A status with its wall-clock figures blanked.
+fn timeless_status(bytes: &[u8]) -> Vec<u8> {
+    match decode::<AgentStatus>(bytes) {
+        Ok(mut s) => {
+            if let Some(r) = &mut s.report {
+                r.planning_time_s = 0.0;
+                r.mpc_solve_median_ms = 0.0;
+                r.mpc_solve_p99_ms = 0.0;
+                r.mpc_solve_max_ms = 0.0;
+            }
+            encode(&s)
+        }
+        Err(_) => bytes.to_vec(),
+    }
+}
+
+/// A summary with its wall-clock figures blanked (the launcher's fields included).
+fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
+    match decode::<RunSummary>(bytes) {
+        Ok(mut s) => {
+            for k in protocol::WALL_CLOCK_METRICS {
+                s.metrics.remove(k);
+            }
+            s.wall_time_s = 0.0;
+            s.processes = 0;
+            encode(&s)
+        }
+        Err(_) => bytes.to_vec(),
+    }
+}
+
+/// Replays the recording at `path`.
+pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String> {
+    let (recorded_sc, keys, msgs) = read(path)?;
+    let sc = match opts.scenario.clone() {
+        Some(mut s) => {
+            s.seed = recorded_sc.seed;
+            s
+        }
+        None => recorded_sc,
+    };
+    let n = sc.robots.len() as u32;
+    let robots: Vec<u32> = match opts.robot {
+        Some(r) if r < n => vec![r],
+        Some(r) => return Err(format!("robot {r} is not in the recorded scenario ({n} robots)")),
+        None => (0..n).collect(),
+    };
+    let mut report = ReplayReport::default();
+
+    // Recorded outputs, by (robot, tick) for agents and in order for the coordinator.
+    let mut cmds: BTreeMap<(u32, u64), Vec<u8>> = BTreeMap::new();
+    let mut statuses: BTreeMap<(u32, u64), Vec<u8>> = BTreeMap::new();
+    let mut acks: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
+    let mut densities: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
+    let mut tasks: VecDeque<Vec<u8>> = VecDeque::new();
+    let mut summary: Option<Vec<u8>> = None;
+    for m in &msgs {
+        let seq = || serde_json::from_slice::<serde_json::Value>(&m.data).ok().and_then(|v| v["seq"].as_u64());
+        if let Some((id, leaf)) = keys.parse_robot(&m.topic) {
+            if let Some(s) = seq() {
+                match leaf {
+                    "cmd" => cmds.insert((id, s), m.data.clone()),
+                    "status" => statuses.insert((id, s), timeless_status(&m.data)),
+                    _ => None,
+                };
+            }
+        } else if m.topic == keys.tick() {
+            seq().map(|s| acks.insert(s, m.data.clone()));
+        } else if m.topic == keys.density() {
+            seq().map(|s| densities.insert(s, m.data.clone()));
+        } else if m.topic == keys.task() {
+            tasks.push_back(m.data.clone());
+        } else if m.topic == keys.summary() {
+            summary.get_or_insert_with(|| timeless_summary(&m.data));
+        }
+    }
+
+    // Agents: every recorded input in file order.
+    for &id in &robots {
+        let mut agent = Agent::new(id, &sc);
+        let mut inbox = Inbox::new(Clock::Lockstep);
+        let role = format!("agent {id}");
+        for m in &msgs {
+            if m.topic == keys.frame() {
+                match decode::<WorldFrame>(&m.data) {
+                    Ok(f) => inbox.frame(f),
+                    Err(_) => continue,
+                }
+            } else if m.topic == keys.task() {
+                if let Ok(t) = decode::<Task>(&m.data) {
+                    inbox.task(t);
+                }
+            } else if m.topic == keys.density() {
+                if let Ok(d) = decode::<Density>(&m.data) {
+                    inbox.density(d);
+                }
+            } else {
+                continue;
+            }
+            if let Some(r) = inbox.take() {
+                let a = agent.answer(&r.frame, r.task, r.density, 0);
+                let tick = a.cmd.seq;
+                report.compare(tick, &role, &keys.cmd(id), cmds.remove(&(id, tick)), &encode(&a.cmd));
+                if let Some(st) = &a.status {
+                    let mine = timeless_status(&encode(st));
+                    report.compare(tick, &role, &keys.status(id), statuses.remove(&(id, tick)), &mine);
+                }
+            }
+        }
+        for ((r, tick), c) in cmds.range((id, 0)..=(id, u64::MAX)) {
+            report.missing += 1;
+            report.differ(Difference {
+                tick: *tick,
+                role: format!("agent {r}"),
+                topic: keys.cmd(*r),
+                recorded: String::from_utf8_lossy(c).into(),
+                replayed: "(no command)".into(),
+            });
+        }
+    }
+    if opts.robot.is_some() {
+        return Ok(report);
+    }
+
+    // The coordinator: the recorded frames and statuses.
+    let mut c = Coordinator::new(sc.clone());
+    let role = "coordinator";
+    let mut next_task = |report: &mut ReplayReport, tick: u64, t: &Task| {
+        report.compare(tick, role, &keys.task(), tasks.pop_front(), &encode(t));
+    };
+    next_task(&mut report, 0, &c.initial_task());
+    if let Some(d) = c.initial_density() {
+        report.compare(0, role, &keys.density(), densities.remove(&0), &encode(&d));
+    }
+    report.compare(0, role, &keys.tick(), acks.remove(&0), &encode(&c.initial_ack()));
+    for m in &msgs {
+        if keys.parse_robot(&m.topic).is_some_and(|(_, leaf)| leaf == "status") {
+            if let Ok(st) = decode::<AgentStatus>(&m.data) {
+                c.on_status(&st);
+            }
+            continue;
+        }
+        if m.topic != keys.frame() {
+            continue;
+        }
+        let Ok(f) = decode::<WorldFrame>(&m.data) else { continue };
+        let step = c.step(&f);
+        if let Some(s) = &step.summary {
+            report.compare(f.seq, role, &keys.summary(), summary.take(), &timeless_summary(&encode(s)));
+        }
+        if let Some(t) = &step.task {
+            next_task(&mut report, f.seq, t);
+        }
+        if let Some(d) = &step.density {
+            report.compare(f.seq, role, &keys.density(), densities.remove(&d.seq), &encode(d));
+        }
+        let ack: &TickAck = &step.ack;
+        report.compare(f.seq, role, &keys.tick(), acks.remove(&ack.seq), &encode(ack));
+    }
+    // What the coordinator published and the replay did not.
+    let left = tasks.len() + acks.len() + densities.len() + usize::from(summary.is_some());
+    report.missing += left as u64;
+    if let Some((tick, a)) = acks.iter().next() {
+        report.differ(Difference {
+            tick: *tick,
+            role: role.into(),
+            topic: keys.tick(),
+            recorded: String::from_utf8_lossy(a).into(),
+            replayed: "(no acknowledgement)".into(),
+        });
+    }
+    Ok(report)
+}
