@@ -65,7 +65,7 @@ pub fn cluster_scenario(n: usize) -> String {
 /// Median wall time of one agent's coverage step (Voronoi cell + weighted centroid +
 /// feedback linearization) with `n` robots in the frame: a swarm gathered round a density.
 pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
-    use agent::coverage::{Coverage, SwarmParams};
+    use agent::coverage::{Coverage, SwarmStep};
     let sc = protocol::scenario::parse("bench", &cluster_scenario(n)).expect("bench scenario");
     let half = sc.arena.x[1];
     let mut cov =
@@ -84,10 +84,7 @@ pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
         theta: 0.4,
         mean: [0.0, 0.0],
     };
-    let params = SwarmParams {
-        object: 0,
-        target: None,
-        r_man: 0.25,
+    let swarm = protocol::SwarmParams {
         sigma_x: 0.1,
         sigma_y: 0.075,
         dt_s: 0.1,
@@ -95,6 +92,7 @@ pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
         robot_field: false,
         covering_mean: false,
     };
+    let params = SwarmStep { params: &swarm, object: 0, target: None, r_man: 0.25 };
     let mut t = Vec::with_capacity(repeats);
     for k in 0..repeats {
         let me = (k * 7919) % n;

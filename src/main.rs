@@ -346,7 +346,7 @@ fn main() -> ExitCode {
 }
 
 fn replay(mcap: &std::path::Path, robot: Option<u32>, scenario: Option<&std::path::Path>) -> ExitCode {
-    let scenario = match scenario.map(|p| protocol::scenario::load(p)).transpose() {
+    let scenario = match scenario.map(protocol::scenario::load).transpose() {
         Ok(s) => s,
         Err(e) => return fail(e),
     };

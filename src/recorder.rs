@@ -228,7 +228,7 @@ impl Recorder {
             Kind::Status => {
                 if let Some(s) = self.rejected.decode::<AgentStatus>(key, payload) {
                     if let Some(a) = self.arrived.get_mut(s.robot as usize) {
-                        *a = s.state == "arrived";
+                        *a = s.state == protocol::AgentState::Arrived;
                     }
                     if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
                         if self.trajectories.references.last() != Some(&plan) {

@@ -132,15 +132,20 @@ fn read(path: &Path) -> Result<(Scenario, Keys, Vec<Recorded>), String> {
     Ok((scenario, Keys::new(run)?, msgs))
 }
 
+/// The report's wall-clock figures ([`protocol::WALL_CLOCK_METRICS`]) set to zero.
+fn blank_wall_clock(r: &mut protocol::PushReport) {
+    r.planning_time_s = 0.0;
+    r.mpc_solve_median_ms = 0.0;
+    r.mpc_solve_p99_ms = 0.0;
+    r.mpc_solve_max_ms = 0.0;
+}
+
 /// A status with its wall-clock figures blanked.
 fn timeless_status(bytes: &[u8]) -> Vec<u8> {
     match decode::<AgentStatus>(bytes) {
         Ok(mut s) => {
             if let Some(r) = &mut s.report {
-                r.planning_time_s = 0.0;
-                r.mpc_solve_median_ms = 0.0;
-                r.mpc_solve_p99_ms = 0.0;
-                r.mpc_solve_max_ms = 0.0;
+                blank_wall_clock(r);
             }
             encode(&s)
         }
@@ -152,8 +157,8 @@ fn timeless_status(bytes: &[u8]) -> Vec<u8> {
 fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
     match decode::<RunSummary>(bytes) {
         Ok(mut s) => {
-            for k in protocol::WALL_CLOCK_METRICS {
-                s.metrics.remove(k);
+            if let Some(r) = &mut s.metrics.report {
+                blank_wall_clock(r);
             }
             s.wall_time_s = 0.0;
             s.processes = 0;

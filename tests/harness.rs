@@ -66,7 +66,7 @@ async fn a_consensus_swarm_gives_the_same_frames_without_a_transport() {
     let tmp = tempfile::tempdir().unwrap();
     let p = first_target("thesis/ch4-octagon-8.toml", tmp.path(), "consensus");
     let h = same_frames_in_every_layout(&p, tmp.path()).await;
-    assert!(h.summary.metrics["consensus_error_mean_m"].as_f64().unwrap() > 0.0, "the agents estimated the mean");
+    assert!(h.summary.metrics.consensus_error_mean_m.unwrap() > 0.0, "the agents estimated the mean");
     assert!(!topic(&h, "/frame").is_empty());
 }
 
@@ -74,5 +74,5 @@ async fn a_consensus_swarm_gives_the_same_frames_without_a_transport() {
 async fn a_push_gives_the_same_frames_without_a_transport() {
     let tmp = tempfile::tempdir().unwrap();
     let h = same_frames_in_every_layout(&scenario("thesis/ch2-s1.toml"), tmp.path()).await;
-    assert!(h.summary.metrics["pushes"].as_f64().unwrap() >= 1.0);
+    assert!(h.summary.metrics.report.as_ref().unwrap().pushes >= 1);
 }

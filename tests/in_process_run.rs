@@ -29,7 +29,7 @@ async fn eight_agents_reach_their_goals_deterministically() {
     assert_eq!(a.summary.robots, 8);
     assert_eq!(a.summary.processes, 1);
     assert!(a.summary.targets.iter().all(|t| t.reached_at_s.is_some()));
-    let err = a.summary.metrics["final_position_error_max_m"].as_f64().unwrap();
+    let err = a.summary.metrics.final_position_error_max_m.unwrap();
     assert!(err <= 0.02, "final error {err}");
     // Every tick was answered by every agent: no lockstep timeouts.
     let stats = a.stats.clone().unwrap();

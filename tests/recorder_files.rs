@@ -19,6 +19,7 @@ fn frame(seq: u64) -> Vec<u8> {
             twist: Default::default(),
             beacon: None,
             phase: None,
+            failure: None,
         }],
         objects: vec![],
     };

@@ -14,17 +14,19 @@ async fn one_robot_pushes_the_box_through_the_passage() {
         .unwrap();
     assert!(o.summary.success, "{:?}", o.summary);
     let m = &o.summary.metrics;
-    let pos = m["final_position_error_m"].as_f64().unwrap();
-    let rot = m["final_orientation_error_rad"].as_f64().unwrap();
+    let r = m.report.as_ref().expect("the pushing robot reported");
+    let pos = m.final_position_error_m.unwrap();
+    let rot = m.final_orientation_error_rad.unwrap();
     // The scenario's tolerance is 5 cm and 0.15 rad; thesis scenario 1: 1.3 cm, 0.046 rad.
     assert!(pos < 0.02 && rot < 0.06, "ended {pos} m and {rot} rad from the target");
-    assert!(m["pushes"].as_f64().unwrap() >= 1.0 && m["mpc_steps"].as_f64().unwrap() > 100.0);
+    assert!(r.pushes >= 1 && r.mpc_steps > 100);
     // The FSM's phases went into the recording: it positioned, approached and pushed.
     let statuses = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "robot/0/status").unwrap();
-    let states: Vec<String> =
+    let states: Vec<protocol::AgentState> =
         statuses.iter().map(|b| serde_json::from_slice::<protocol::AgentStatus>(b).unwrap().state).collect();
-    for phase in ["positioning", "approach", "pushing", "done"] {
-        assert!(states.iter().any(|s| s.starts_with(phase)), "no {phase} in {states:?}");
+    use protocol::AgentState::{Approach, Done, Positioning, Pushing};
+    for phase in [Positioning, Approach, Pushing, Done] {
+        assert!(states.contains(&phase), "no {phase:?} in {states:?}");
     }
 }
 
@@ -53,8 +55,9 @@ async fn side_changes_in_the_n_do_not_knock_the_box() {
     let (_tmp, o) = run_thesis("ch2-s5", 2).await;
     assert!(o.summary.success, "{:?}", o.summary);
     let m = &o.summary.metrics;
-    assert!(m["side_changes"].as_f64().unwrap() >= 2.0, "{m:?}");
-    assert_eq!(m["replans"].as_f64().unwrap(), 0.0, "{m:?}");
+    let r = m.report.as_ref().expect("the pushing robot reported");
+    assert!(r.side_changes >= 2, "{m:?}");
+    assert_eq!(r.replans, 0, "{m:?}");
 }
 
 /// Positioning beside the box near the N's lower wall (ch2-s4, seed 10): the route used
@@ -74,7 +77,7 @@ async fn positioning_does_not_move_the_box() {
         let f: protocol::WorldFrame = serde_json::from_slice(b).unwrap();
         let q = f.objects[0].pose;
         let pose = [q.x, q.y, q.theta];
-        let positioning = f.robots[0].phase.as_deref() == Some("positioning");
+        let positioning = f.robots[0].phase == Some(protocol::Phase::Positioning);
         match (positioning, inside) {
             (true, false) => spans.push((pose, pose)),
             (true, true) => spans.last_mut().unwrap().1 = pose,

@@ -48,11 +48,11 @@ async fn eight_robots_push_an_octagon_to_the_first_target() {
 async fn with_a_consensus_mean_too() {
     let (_tmp, o) = first_target("ch4-octagon-8.toml", "consensus").await;
     assert!(o.summary.success, "{:?}", o.summary);
-    let e = o.summary.metrics["consensus_error_mean_m"].as_f64().unwrap();
+    let e = o.summary.metrics.consensus_error_mean_m.unwrap();
     assert!(e < 0.1, "agents' mean estimates within 10 cm of the true mean on average: {e}");
     // Past the start-up transient (each estimate starts from its own robot's position)
     // even the worst agent's estimate stays close on 99 % of ticks.
-    let p99 = o.summary.metrics["consensus_error_p99_m"].as_f64().unwrap();
+    let p99 = o.summary.metrics.consensus_error_p99_m.unwrap();
     assert!(p99 < 0.2, "the worst agent within 20 cm on 99 % of ticks: {p99}");
     let d = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/density").unwrap();
     assert!(d.is_empty(), "no coordinator density in consensus mode");

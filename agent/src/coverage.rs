@@ -7,28 +7,21 @@
 use crate::goto::drive_to;
 use mechanics::kinematics::DiffDrive;
 use mechanics::P2;
-use protocol::{Density, Pose2, WorldFrame};
+use protocol::{AgentState, Density, Pose2, SwarmParams, WorldFrame};
 use swarm::centroid::centroid;
 use swarm::consensus::{self, Beacon, Consensus};
 use swarm::density::Gaussian;
 use swarm::potential::{self, Field};
 use swarm::voronoi::{cell_into, Cell, Workspace};
 
-/// The swarm task's parameters an agent needs.
+/// What one coverage step is asked: the task's parameters, the object and the active
+/// target (none once every target is reached), and the object's enclosing radius.
 #[derive(Debug, Clone, Copy)]
-pub struct SwarmParams {
+pub struct SwarmStep<'a> {
+    pub params: &'a SwarmParams,
     pub object: u32,
     pub target: Option<[f64; 2]>,
     pub r_man: f64,
-    pub sigma_x: f64,
-    pub sigma_y: f64,
-    pub dt_s: f64,
-    pub gain: f64,
-    /// Robots in the object's repulsive sector go round it instead of following their
-    /// centroid (`potential::u_robot`).
-    pub robot_field: bool,
-    /// With `robot_field`: the density follows the covering robots' mean.
-    pub covering_mean: bool,
 }
 
 /// How far ahead along the per-robot field a robot going round the object aims, m: with
@@ -37,7 +30,7 @@ const ROUND_STEP_M: f64 = 0.1;
 
 pub struct CoverageOutput {
     pub wheels: (f64, f64),
-    pub state: &'static str,
+    pub state: AgentState,
     /// Distance to the cell's centroid.
     pub distance: Option<f64>,
     /// The broadcast for the neighbours (consensus mode).
@@ -85,19 +78,20 @@ impl Coverage {
         &mut self,
         me: usize,
         frame: &WorldFrame,
-        p: &SwarmParams,
+        task: &SwarmStep<'_>,
         density: Option<&Density>,
     ) -> CoverageOutput {
+        let p = task.params;
         self.points.clear();
         self.points.extend(frame.robots.iter().map(|r| [r.pose.x, r.pose.y]));
         cell_into(me, &self.points, self.arena, &mut self.ws, &mut self.cell);
         let pose: &Pose2 = &frame.robots[me].pose;
         let here = [pose.x, pose.y];
-        let p_o = frame.objects.iter().find(|o| o.id == p.object).map(|o| [o.pose.x, o.pose.y]);
-        let field = Field::thesis(p.r_man);
+        let p_o = frame.objects.iter().find(|o| o.id == task.object).map(|o| [o.pose.x, o.pose.y]);
+        let field = Field::thesis(task.r_man);
         // The direction law (4.5), once: the per-robot field, the covering weight and the
         // density all take it.
-        let v_des = p_o.zip(p.target).map(|(p_o, t)| potential::direction(t, p_o));
+        let v_des = p_o.zip(task.target).map(|(p_o, t)| potential::direction(t, p_o));
         // In the repulsive sector the per-robot field takes the robot round the object.
         let round = match (p.robot_field, p_o, v_des) {
             (true, Some(p_o), Some(v)) => potential::u_robot(here, p_o, v, &field),
@@ -122,7 +116,12 @@ impl Coverage {
                 };
                 let est = self.consensus.step(signal, degree, &self.neighbours);
                 let Some(p_o) = p_o else {
-                    return CoverageOutput { wheels: (0.0, 0.0), state: "no_object", distance: None, beacon: None };
+                    return CoverageOutput {
+                        wheels: (0.0, 0.0),
+                        state: AgentState::NoObject,
+                        distance: None,
+                        beacon: None,
+                    };
                 };
                 let mean = consensus::steering_mean(&est, frame.robots.len(), p.covering_mean, p_o, self.spread);
                 let (u, _) = potential::u_swarm(mean, p_o, v_des.unwrap_or([0.0, 0.0]), &field);
@@ -140,18 +139,18 @@ impl Coverage {
         let r = &self.reachable;
         let c = centroid(&self.cell.polygon, &g).unwrap_or(here); // no cell or no mass: stay, inside Q
         let mut goal = [c[0].clamp(r[0], r[1]), c[1].clamp(r[2], r[3])];
-        let mut state = "covering";
+        let mut state = AgentState::Covering;
         if let Some(u) = round {
             // A carrot one step of travel ahead along the field.
             let (gx, gy) = (here[0] + ROUND_STEP_M * u[0], here[1] + ROUND_STEP_M * u[1]);
             goal = [gx.clamp(r[0], r[1]), gy.clamp(r[2], r[3])];
-            state = "going_round";
+            state = AgentState::GoingRound;
         }
         let wheels = drive_to(pose, goal, p.gain, self.drive.max_speed(), self.lookahead, &self.drive);
         let d = (goal[0] - here[0]).hypot(goal[1] - here[1]);
         CoverageOutput {
             wheels,
-            state: if self.cell.polygon.is_empty() { "outside" } else { state },
+            state: if self.cell.polygon.is_empty() { AgentState::Outside } else { state },
             distance: Some(d),
             beacon,
         }

@@ -15,12 +15,12 @@ pub enum GotoState {
     Arrived,
 }
 
-impl GotoState {
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            GotoState::Driving => "driving",
-            GotoState::Turning => "turning",
-            GotoState::Arrived => "arrived",
+impl From<GotoState> for protocol::AgentState {
+    fn from(s: GotoState) -> Self {
+        match s {
+            GotoState::Driving => protocol::AgentState::Driving,
+            GotoState::Turning => protocol::AgentState::Turning,
+            GotoState::Arrived => protocol::AgentState::Arrived,
         }
     }
 }

@@ -105,13 +105,15 @@ mod tests {
             active: 0,
             tolerance_m: 0.05,
             r_man: 0.1,
-            sigma_x: 0.1,
-            sigma_y: 0.1,
-            dt_s: 0.05,
             consensus: false,
-            gain: 1.0,
-            robot_field: false,
-            covering_mean: false,
+            params: protocol::SwarmParams {
+                sigma_x: 0.1,
+                sigma_y: 0.1,
+                dt_s: 0.05,
+                gain: 1.0,
+                robot_field: false,
+                covering_mean: false,
+            },
         }
     }
 

@@ -8,11 +8,11 @@ pub mod pose_filter;
 pub mod solo;
 pub mod supervisor;
 
-use coverage::{Coverage, SwarmParams};
+use coverage::{Coverage, SwarmStep};
 use goto::Goto;
 use mechanics::kinematics::DiffDrive;
 use protocol::scenario::Scenario;
-use protocol::{AgentStatus, Density, Task, TaskKind, WheelCommand, WorldFrame};
+use protocol::{AgentState, AgentStatus, Behaviour, Density, Phase, Task, TaskKind, WheelCommand, WorldFrame};
 
 /// The agent of robot `id`.
 pub struct Agent {
@@ -23,8 +23,8 @@ pub struct Agent {
     coverage: Coverage,
     scenario: Scenario,
     solo: Option<solo::Solo>,
-    /// The state of the last status sent (see [`Agent::answer`]).
-    last_state: String,
+    /// The state and detail of the last status sent (see [`Agent::answer`]).
+    last_state: Option<(AgentState, Option<String>)>,
 }
 
 /// Ticks between two status messages when nothing changes (0.5 s at 20 Hz).
@@ -35,6 +35,15 @@ pub const STATUS_EVERY: u64 = 10;
 pub struct Answer {
     pub cmd: WheelCommand,
     pub status: Option<AgentStatus>,
+}
+
+/// `s` cut to at most `max` bytes, at a character boundary.
+fn truncated(s: &str, max: usize) -> String {
+    let mut end = s.len().min(max);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    s[..end].to_string()
 }
 
 /// Rounds a wheel speed to the motor's resolution: e-puck steppers take whole steps/s.
@@ -60,7 +69,7 @@ impl Agent {
             ),
             scenario: scenario.clone(),
             solo: None,
-            last_state: String::new(),
+            last_state: None,
         }
     }
 
@@ -87,11 +96,13 @@ impl Agent {
     /// behaviour's report attached).
     pub fn answer(&mut self, frame: &WorldFrame, task: &Task, density: Option<&Density>, rejected: u64) -> Answer {
         let (cmd, mut st) = self.step(frame, task, density, rejected);
-        let status = (st.state != self.last_state || cmd.seq % STATUS_EVERY == 0).then(|| {
-            if st.behaviour == "solo" {
+        let status = (Some((st.state, &st.detail)) != self.last_state.as_ref().map(|(s, d)| (*s, d))
+            || cmd.seq.is_multiple_of(STATUS_EVERY))
+        .then(|| {
+            if st.behaviour == Behaviour::Solo {
                 st.report = self.report();
             }
-            self.last_state.clone_from(&st.state);
+            self.last_state = Some((st.state, st.detail.clone()));
             st
         });
         Answer { cmd, status }
@@ -110,90 +121,59 @@ impl Agent {
         let me = frame.robot(self.id);
         let mut beacon = None;
         let mut phase = None;
-        let mut detail = String::new();
+        let mut failure = None;
+        let mut detail = None;
         let (wheels, behaviour, state, distance) = match (&task.kind, me) {
-            (TaskKind::Push { robot, object, target }, Some(_)) if *robot == self.id => {
+            (TaskKind::Push { robot, object, target, tolerance_m, heading_tolerance_rad }, Some(_))
+                if *robot == self.id =>
+            {
                 if self.solo.is_none() {
-                    let tol = match &self.scenario.task {
-                        protocol::scenario::TaskSpec::Push { tolerance_m, heading_tolerance_rad, .. } => {
-                            (*tolerance_m, *heading_tolerance_rad)
-                        }
-                        _ => (0.05, 0.15),
-                    };
-                    match solo::Solo::new(self.id, *object, &self.scenario, tol) {
+                    match solo::Solo::new(self.id, *object, &self.scenario, (*tolerance_m, *heading_tolerance_rad)) {
                         Ok(s) => self.solo = Some(s),
-                        Err(e) => detail = e,
+                        Err(e) => detail = Some(e),
                     }
                 }
                 match self.solo.as_mut() {
                     Some(s) => {
                         let out = s.step(frame, *target);
+                        phase = Some(out.phase);
+                        if !s.detail.is_empty() {
+                            detail = Some(s.detail.clone());
+                        }
                         // A failure carries its reason, so the coordinator reports it in
-                        // step with the frame (the wire allows 64 bytes).
-                        phase = Some(match out.phase {
-                            supervisor::Phase::Failed => {
-                                let mut p = format!("failed: {}", s.detail);
-                                while p.len() > 64 {
-                                    p.pop();
-                                }
-                                p
-                            }
-                            ph => ph.as_str().to_string(),
-                        });
-                        detail.clone_from(&s.detail);
-                        (out.wheels, "solo", out.phase.as_str(), out.distance)
+                        // step with the frame.
+                        if out.phase == Phase::Failed {
+                            failure = Some(truncated(&s.detail, protocol::MAX_REASON_BYTES));
+                        }
+                        (out.wheels, Behaviour::Solo, out.phase.into(), out.distance)
                     }
                     None => {
-                        phase = Some("failed".to_string());
-                        ((0.0, 0.0), "solo", "failed", None)
+                        phase = Some(Phase::Failed);
+                        failure = detail.as_deref().map(|d| truncated(d, protocol::MAX_REASON_BYTES));
+                        ((0.0, 0.0), Behaviour::Solo, AgentState::Failed, None)
                     }
                 }
             }
-            (TaskKind::Push { .. }, Some(_)) => ((0.0, 0.0), "idle", "not_the_pusher", None),
-            (
-                TaskKind::Swarm {
-                    object,
-                    targets,
-                    active,
-                    r_man,
-                    sigma_x,
-                    sigma_y,
-                    dt_s,
-                    gain,
-                    robot_field,
-                    covering_mean,
-                    ..
-                },
-                Some(_),
-            ) => {
+            (TaskKind::Push { .. }, Some(_)) => ((0.0, 0.0), Behaviour::Idle, AgentState::NotThePusher, None),
+            (TaskKind::Swarm { object, targets, active, r_man, params, .. }, Some(_)) => {
                 let idx = frame.robots.iter().position(|r| r.id == self.id).unwrap_or(0);
-                let p = SwarmParams {
-                    object: *object,
-                    target: targets.get(*active).copied(),
-                    r_man: *r_man,
-                    sigma_x: *sigma_x,
-                    sigma_y: *sigma_y,
-                    dt_s: *dt_s,
-                    gain: *gain,
-                    robot_field: *robot_field,
-                    covering_mean: *covering_mean,
-                };
-                let out = self.coverage.step(idx, frame, &p, density);
+                let step = SwarmStep { params, object: *object, target: targets.get(*active).copied(), r_man: *r_man };
+                let out = self.coverage.step(idx, frame, &step, density);
                 beacon = out.beacon;
-                (out.wheels, "coverage", out.state, out.distance)
+                (out.wheels, Behaviour::Coverage, out.state, out.distance)
             }
             (TaskKind::Goto { goals, tolerance_m, heading_tolerance_rad }, Some(me)) => {
                 match goals.iter().find(|g| g.robot == self.id) {
                     Some(goal) => {
                         let out = self.goto.step(&me.pose, goal, *tolerance_m, *heading_tolerance_rad);
-                        (out.wheels, "goto", out.state.as_str(), Some(out.distance))
+                        (out.wheels, Behaviour::Goto, out.state.into(), Some(out.distance))
                     }
-                    None => ((0.0, 0.0), "goto", "no_goal", None),
+                    None => ((0.0, 0.0), Behaviour::Goto, AgentState::NoGoal, None),
                 }
             }
-            (_, None) => ((0.0, 0.0), "idle", "not_in_frame", None),
-            (TaskKind::Idle, _) => ((0.0, 0.0), "idle", "idle", None),
-            (TaskKind::Done, _) => ((0.0, 0.0), "idle", "done", None),
+            (_, None) => ((0.0, 0.0), Behaviour::Idle, AgentState::NotInFrame, None),
+            (TaskKind::Idle, _) => ((0.0, 0.0), Behaviour::Idle, AgentState::Idle, None),
+            (TaskKind::Done, _) => ((0.0, 0.0), Behaviour::Idle, AgentState::Done, None),
         };
         let (l, r) = self.drive.saturate(wheels.0, wheels.1);
         let cmd = WheelCommand {
@@ -204,13 +184,15 @@ impl Agent {
             right_rad_s: quantize(r, self.steps_per_rev),
             beacon,
             phase,
+            failure,
         };
         let status = AgentStatus {
             seq: frame.seq,
             time_s: frame.time_s,
             robot: self.id,
-            behaviour: behaviour.into(),
-            state: if detail.is_empty() { state.into() } else { format!("{state}: {detail}") },
+            behaviour,
+            state,
+            detail,
             goal_distance_m: distance,
             rejected_messages: rejected,
             report: None,

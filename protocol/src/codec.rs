@@ -110,6 +110,9 @@ impl Validate for WorldFrame {
                 beacon(&|| format!("robots[{i}].beacon"), b)?;
             }
             twist(&|| format!("robots[{i}].twist"), &r.twist)?;
+            if r.failure.as_ref().is_some_and(|f| f.len() > MAX_REASON_BYTES) {
+                return Err(format!("robots[{i}].failure is longer than {MAX_REASON_BYTES} bytes"));
+            }
         }
         for (i, o) in self.objects.iter().enumerate() {
             pose(&|| format!("objects[{i}].pose"), &o.pose)?;
@@ -127,10 +130,14 @@ impl Validate for WheelCommand {
         if let Some(b) = &self.beacon {
             beacon(&|| "beacon".into(), b)?;
         }
-        if self.phase.as_ref().is_some_and(|p| p.len() > 64) {
-            return Err("phase is longer than 64 bytes".into());
-        }
-        Ok(())
+        reason("failure", &self.failure)
+    }
+}
+
+fn reason(field: &str, r: &Option<String>) -> Result<(), String> {
+    match r {
+        Some(r) if r.len() > MAX_REASON_BYTES => Err(format!("{field} is longer than {MAX_REASON_BYTES} bytes")),
+        _ => Ok(()),
     }
 }
 
@@ -151,8 +158,14 @@ impl Validate for Task {
                 }
             }
         }
-        if let TaskKind::Push { target, .. } = &self.kind {
+        if let TaskKind::Push { target, tolerance_m, heading_tolerance_rad, .. } = &self.kind {
             target.iter().try_for_each(|v| finite("target", *v))?;
+            for (f, v) in [("tolerance_m", *tolerance_m), ("heading_tolerance_rad", *heading_tolerance_rad)] {
+                finite(f, v)?;
+                if v <= 0.0 {
+                    return Err(format!("{f} must be positive"));
+                }
+            }
         }
         Ok(())
     }
@@ -206,7 +219,7 @@ impl Validate for AgentStatus {
         if let Some(d) = self.goal_distance_m {
             finite("goal_distance_m", d)?;
         }
-        Ok(())
+        reason("detail", &self.detail)
     }
 }
 
@@ -259,6 +272,7 @@ mod tests {
                 twist: Twist2 { vx: 0.01, vy: 0.0, omega: -0.5 },
                 beacon: Some(Beacon { mean: [0.1, 0.2], degree: 3, covering: Some([0.05, 0.1, 0.5]) }),
                 phase: None,
+                failure: None,
             }],
             objects: vec![ObjectState {
                 id: 0,
@@ -287,9 +301,27 @@ mod tests {
             left_rad_s: 1.25,
             right_rad_s: -6.0,
             beacon: None,
-            phase: None,
+            phase: Some(Phase::BackOff),
+            failure: None,
         };
         assert_eq!(decode::<WheelCommand>(&encode(&c)).unwrap(), c);
+        // Phases are snake_case strings on the wire; the failure reason is its own field.
+        let json = String::from_utf8(encode(&c)).unwrap();
+        assert!(json.contains(r#""phase":"back_off""#) && !json.contains("failure"), "{json}");
+        let failed =
+            WheelCommand { phase: Some(Phase::Failed), failure: Some("no route to side 2".into()), ..c.clone() };
+        assert!(String::from_utf8(encode(&failed))
+            .unwrap()
+            .contains(r#""phase":"failed","failure":"no route to side 2""#));
+        let long = WheelCommand { failure: Some("x".repeat(MAX_REASON_BYTES + 1)), ..failed };
+        assert!(long.validate().unwrap_err().contains("failure"));
+        assert!(
+            decode::<WheelCommand>(
+                br#"{"seq":0,"time_s":0,"robot":0,"left_rad_s":0,"right_rad_s":0,"phase":"failed: x"}"#
+            )
+            .is_err(),
+            "a phase outside the enum"
+        );
         let t = Task {
             seq: 1,
             time_s: 0.05,
@@ -344,6 +376,7 @@ mod tests {
             right_rad_s: 0.0,
             beacon: None,
             phase: None,
+            failure: None,
         };
         assert!(c.validate().is_err());
     }

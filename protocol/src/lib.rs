@@ -13,7 +13,7 @@ pub mod summary;
 pub use codec::{decode, encode, DecodeError, RejectCounter, Validate};
 pub use messages::*;
 pub use scenario::Scenario;
-pub use summary::{RunSummary, TargetResult, WALL_CLOCK_METRICS};
+pub use summary::{Metrics, RunSummary, TargetResult, WALL_CLOCK_METRICS};
 
 /// How a run is paced (DESIGN.md §6); every role of a run uses the same.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,4 +27,4 @@ pub enum Clock {
 }
 
 /// Wire-protocol version; bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;

@@ -51,6 +51,110 @@ impl Beacon {
     }
 }
 
+/// The phases of single-robot pushing: the supervision FSM of thesis §2.5 (Fig. 2.24b,
+/// Algorithm 4), plus the two ends of a task. On the wire as snake_case strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// S1: waiting for a target.
+    Idle,
+    /// S2: computing the plan (synchronous: one step).
+    Planning,
+    /// S3: driving to a safe pose facing the next pushing side, the object an obstacle.
+    Positioning,
+    /// S4: closing in to contact.
+    Approach,
+    /// S5: pushing along the planned path under the pushing constraint.
+    Pushing,
+    /// S6: backing away from the object before a side change (or at the end).
+    BackOff,
+    /// The plan is executed.
+    Done,
+    /// The behaviour gave up (planner failure after the preemptive pushes, no room or
+    /// no route to a side); the reason travels beside it.
+    Failed,
+}
+
+impl Phase {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Idle => "idle",
+            Phase::Planning => "planning",
+            Phase::Positioning => "positioning",
+            Phase::Approach => "approach",
+            Phase::Pushing => "pushing",
+            Phase::BackOff => "back_off",
+            Phase::Done => "done",
+            Phase::Failed => "failed",
+        }
+    }
+}
+
+/// The behaviour an agent runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Behaviour {
+    Idle,
+    Goto,
+    Coverage,
+    Solo,
+}
+
+/// The state of an agent's behaviour. On the wire as snake_case strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentState {
+    /// No task, or holding still.
+    Idle,
+    /// The task is over.
+    Done,
+    /// A push task for another robot.
+    NotThePusher,
+    /// The frame does not hold this robot.
+    NotInFrame,
+    /// A goto task without a goal for this robot.
+    NoGoal,
+    /// A swarm task whose object is not in the frame.
+    NoObject,
+    /// Goto: driving to the goal point.
+    Driving,
+    /// Goto: turning to the goal heading.
+    Turning,
+    /// Goto: at the goal.
+    Arrived,
+    /// Coverage: following the Voronoi cell's centroid.
+    Covering,
+    /// Coverage: going round the object (the per-robot field).
+    GoingRound,
+    /// Coverage: outside the arena (no cell).
+    Outside,
+    /// Single-robot pushing, by supervisor phase (idle and done are shared above).
+    Planning,
+    Positioning,
+    Approach,
+    Pushing,
+    BackOff,
+    Failed,
+}
+
+impl From<Phase> for AgentState {
+    fn from(p: Phase) -> Self {
+        match p {
+            Phase::Idle => AgentState::Idle,
+            Phase::Planning => AgentState::Planning,
+            Phase::Positioning => AgentState::Positioning,
+            Phase::Approach => AgentState::Approach,
+            Phase::Pushing => AgentState::Pushing,
+            Phase::BackOff => AgentState::BackOff,
+            Phase::Done => AgentState::Done,
+            Phase::Failed => AgentState::Failed,
+        }
+    }
+}
+
+/// The longest failure reason carried on the wire, bytes.
+pub const MAX_REASON_BYTES: usize = 256;
+
 /// One robot in a world frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RobotState {
@@ -61,10 +165,13 @@ pub struct RobotState {
     /// beacon; absent if none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beacon: Option<Beacon>,
-    /// The phase its behaviour reported with its previous command (`pushing`, `done`,
-    /// ...), relayed so that the coordinator judges completion from the frame, in step.
+    /// The phase its behaviour reported with its previous command, relayed so that the
+    /// coordinator judges completion from the frame, in step.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub phase: Option<String>,
+    pub phase: Option<Phase>,
+    /// With phase `failed`: why, relayed likewise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 /// One movable object in a world frame.
@@ -114,7 +221,10 @@ pub struct WheelCommand {
     pub beacon: Option<Beacon>,
     /// The behaviour's phase, relayed in the next frame (see [`RobotState`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub phase: Option<String>,
+    pub phase: Option<Phase>,
+    /// With phase `failed`: why (at most [`MAX_REASON_BYTES`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 /// A goal for one robot in a `goto` task.
@@ -125,6 +235,26 @@ pub struct RobotGoal {
     pub y: f64,
     /// Heading to turn to once at the goal point; `None` leaves the heading free.
     pub theta: Option<f64>,
+}
+
+/// The swarm's density and coverage parameters (thesis §4.2): declared once, for the
+/// scenario's `[task]` (where the file lists them flat), the task message and the
+/// agent's coverage step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SwarmParams {
+    /// σ_x and σ_y of the task density (4.2), m; σ_x lies along the direction law.
+    pub sigma_x: f64,
+    pub sigma_y: f64,
+    /// Time step of p_goal = p̄ + u_swarm dt (4.4), s.
+    pub dt_s: f64,
+    /// Gain of u = k (C_V − p), 1/s.
+    pub gain: f64,
+    /// Robots in the object's repulsive sector go round it (the scenario's
+    /// `task.robot_field`).
+    pub robot_field: bool,
+    /// The density follows the mean of the robots covering it, not of all robots (the
+    /// scenario's `task.covering_mean`).
+    pub covering_mean: bool,
 }
 
 /// What the robots are asked to do.
@@ -146,26 +276,14 @@ pub enum TaskKind {
         tolerance_m: f64,
         /// Enclosing radius of the object, for the potential field.
         r_man: f64,
-        sigma_x: f64,
-        sigma_y: f64,
-        /// Time step of (4.4), s.
-        dt_s: f64,
         /// Agents estimate the swarm mean by consensus and make their own density.
         consensus: bool,
-        /// Gain of u = k (C_V − p), 1/s.
-        gain: f64,
-        /// Robots in the object's repulsive sector go round it (see the scenario's
-        /// `task.robot_field`).
-        #[serde(default)]
-        robot_field: bool,
-        /// The density follows the mean of the robots covering it, not of all robots
-        /// (see the scenario's `task.covering_mean`).
-        #[serde(default)]
-        covering_mean: bool,
+        params: SwarmParams,
     },
     /// Single-robot pushing (thesis ch. 2): robot `robot` plans, positions, approaches,
-    /// pushes and changes sides until object `object` is at `target` [x, y, θ].
-    Push { robot: u32, object: u32, target: [f64; 3] },
+    /// pushes and changes sides until object `object` is at `target` [x, y, θ], within
+    /// `tolerance_m` and `heading_tolerance_rad`.
+    Push { robot: u32, object: u32, target: [f64; 3], tolerance_m: f64, heading_tolerance_rad: f64 },
     /// The run is over: stop.
     Done,
 }
@@ -233,10 +351,13 @@ pub struct AgentStatus {
     pub seq: u64,
     pub time_s: f64,
     pub robot: u32,
-    /// Behaviour running (`idle`, `goto`, ...).
-    pub behaviour: String,
-    /// State of the behaviour's state machine (`driving`, `turning`, `arrived`, ...).
-    pub state: String,
+    /// Behaviour running.
+    pub behaviour: Behaviour,
+    /// State of the behaviour's state machine.
+    pub state: AgentState,
+    /// What the behaviour is doing or why it failed, in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
     /// Distance to the behaviour's goal, metres, when it has one.
     pub goal_distance_m: Option<f64>,
     /// Messages this agent rejected so far (bad payloads).

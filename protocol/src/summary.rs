@@ -29,7 +29,79 @@ pub struct RunSummary {
     pub processes: u32,
     pub targets: Vec<TargetResult>,
     /// Behaviour-specific figures: errors, times, δ.
-    pub metrics: serde_json::Map<String, serde_json::Value>,
+    pub metrics: Metrics,
+}
+
+/// A run's figures, by task kind; each present only where it applies (summary.json
+/// lists the present ones under these keys).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct Metrics {
+    /// Simulated time when the task was done (swarm: every target; push: plan executed), s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub total_time_s: Option<f64>,
+
+    /// Goto: the largest and mean final distance of a robot from its goal, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_position_error_max_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_position_error_mean_m: Option<f64>,
+    /// Goto: the largest final heading error of the robots with a goal heading, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_heading_error_max_rad: Option<f64>,
+    /// Goto: mean time for a robot to first reach its goal, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_time_to_goal_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robots_at_goal: Option<u32>,
+
+    /// Swarm: δ = T / (l / s), thesis §4.3.2, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets_reached: Option<u32>,
+    /// Swarm: the object's enclosing radius, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_man_m: Option<f64>,
+    /// Swarm with consensus: the agents' worst estimate of the steering mean per tick,
+    /// its mean, 99th percentile and maximum over the run, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consensus_error_mean_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consensus_error_p99_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consensus_error_max_m: Option<f64>,
+
+    /// Push: 1 when the behaviour executed its plan, else 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_executed: Option<u8>,
+    /// Push: the object's final distance and heading from the target: the plant's true
+    /// pose (filled by the launcher from the simulator's report), m and rad ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_position_error_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_orientation_error_rad: Option<f64>,
+    /// ... and as the motion capture saw it in the last frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_final_position_error_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_final_orientation_error_rad: Option<f64>,
+    /// Push: the pushing behaviour's latest report.
+    #[serde(flatten)]
+    pub report: Option<crate::PushReport>,
+
+    /// The simulator's end-of-run report (filled by the launcher).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulator: Option<crate::SimStats>,
+}
+
+impl Metrics {
+    /// A figure by its summary.json key (for tables and CSV columns named by key).
+    pub fn get(&self, key: &str) -> Option<f64> {
+        match serde_json::to_value(self) {
+            Ok(serde_json::Value::Object(m)) => m.get(key).and_then(|v| v.as_f64()),
+            _ => None,
+        }
+    }
 }
 
 /// The run metrics that are wall-clock figures (they differ between two runs of the same

@@ -17,7 +17,9 @@
 use crate::lockstep::{Gate, Lockstep, Watchdog};
 use crate::{Mocap, Plant};
 use protocol::keys::Keys;
-use protocol::{Beacon, Clock, RejectCounter, RunSummary, Scenario, SimStats, TickAck, WheelCommand, WorldFrame};
+use protocol::{
+    Beacon, Clock, Phase, RejectCounter, RunSummary, Scenario, SimStats, TickAck, WheelCommand, WorldFrame,
+};
 use std::collections::BTreeSet;
 
 /// The simulator of one run.
@@ -32,7 +34,8 @@ pub struct Simulator {
     cmds: Vec<Option<[f64; 2]>>,
     /// Each robot's newest broadcast, relayed in the next frame.
     beacons: Vec<Option<Beacon>>,
-    phases: Vec<Option<String>>,
+    /// Each robot's newest phase and failure reason, relayed likewise.
+    phases: Vec<(Option<Phase>, Option<String>)>,
     task_version: u64,
     acked: bool,
     coordinator_up: bool,
@@ -56,7 +59,7 @@ impl Simulator {
             watchdog: Watchdog::new(n, scenario.time.watchdog_s),
             cmds: vec![None; n],
             beacons: vec![None; n],
-            phases: vec![None; n],
+            phases: vec![(None, None); n],
             task_version: 0,
             acked: false,
             coordinator_up: false,
@@ -92,7 +95,7 @@ impl Simulator {
         }
         self.cmds[r] = Some([c.left_rad_s, c.right_rad_s]);
         self.beacons[r] = c.beacon;
-        self.phases[r] = c.phase;
+        self.phases[r] = (c.phase, c.failure);
         self.clock == Clock::Lockstep && matches!(self.lockstep.gate(now), Gate::Step { .. })
     }
 
@@ -158,7 +161,8 @@ impl Simulator {
         frame.task_version = if self.clock == Clock::Lockstep { self.task_version } else { 0 };
         for ((r, b), ph) in frame.robots.iter_mut().zip(&self.beacons).zip(&self.phases) {
             r.beacon = *b;
-            r.phase.clone_from(ph);
+            r.phase = ph.0;
+            r.failure.clone_from(&ph.1);
         }
         self.lockstep.begin(k, now);
         if self.clock == Clock::Lockstep {

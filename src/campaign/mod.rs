@@ -139,7 +139,7 @@ fn write_outputs(out: &Path, name: &str, rows: &[Row]) -> Result<(), String> {
 }
 
 pub(crate) fn metric(o: &RunOutcome, k: &str) -> Option<f64> {
-    o.summary.metrics.get(k).and_then(|v| v.as_f64())
+    o.summary.metrics.get(k)
 }
 
 /// Default output folder of a campaign.

@@ -166,10 +166,7 @@ mod tests {
 
     fn row(robots: usize, time: Option<f64>) -> Row {
         // As in the runs: a failed swarm run has no total time.
-        let mut metrics = serde_json::Map::new();
-        if let Some(t) = time {
-            metrics.insert("total_time_s".into(), t.into());
-        }
+        let metrics = protocol::Metrics { total_time_s: time, ..Default::default() };
         let summary = protocol::RunSummary {
             scenario: format!("s-{robots}"),
             seed: 1,

@@ -16,8 +16,7 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     summary.wall_time_s = ran.wall_s;
     summary.processes = ran.processes;
     if let Some(s) = &stats {
-        let v = serde_json::to_value(s).map_err(other("stats"))?;
-        summary.metrics.insert("simulator".into(), v);
+        summary.metrics.simulator = Some(s.clone());
         true_push_errors(sc, s, &mut summary);
     }
     let json = serde_json::to_string_pretty(&summary).map_err(other("summary"))?;
@@ -32,14 +31,11 @@ fn true_push_errors(sc: &Scenario, stats: &SimStats, summary: &mut RunSummary) {
     let protocol::scenario::TaskSpec::Push { object, target, .. } = &sc.task else { return };
     let Some(o) = stats.final_objects.get(*object as usize) else { return };
     let m = &mut summary.metrics;
-    for k in ["final_position_error_m", "final_orientation_error_rad"] {
-        if let Some(v) = m.remove(k) {
-            m.insert(format!("measured_{k}"), v);
-        }
-    }
+    m.measured_final_position_error_m = m.final_position_error_m.take();
+    m.measured_final_orientation_error_rad = m.final_orientation_error_rad.take();
     let (pos, rot) = mechanics::kinematics::pose_error([o.x, o.y, o.theta], *target);
-    m.insert("final_position_error_m".into(), serde_json::json!(pos));
-    m.insert("final_orientation_error_rad".into(), serde_json::json!(rot));
+    m.final_position_error_m = Some(pos);
+    m.final_orientation_error_rad = Some(rot);
 }
 
 /// The console's closing table.
@@ -64,7 +60,7 @@ pub fn table(o: &RunOutcome) -> String {
             ),
         );
     }
-    if let Some(e) = s.metrics.get("final_position_error_max_m").and_then(|v| v.as_f64()) {
+    if let Some(e) = s.metrics.final_position_error_max_m {
         row(&mut t, "final error", format!("max {:.4} m", e));
     }
     row(&mut t, "outputs", format!("{}/{{summary.json, run.mcap, trajectories.svg}}", o.out_dir.display()));

@@ -1,0 +1,48 @@
+//! The run summary: what the task was, when each target was reached, and the figures.
+
+use crate::Coordinator;
+use protocol::scenario::TaskSpec;
+use protocol::{Metrics, RunSummary, TargetResult, WorldFrame};
+
+impl Coordinator {
+    fn target_names(&self) -> Vec<String> {
+        match &self.sc.task {
+            TaskSpec::Goto { .. } => self
+                .sc
+                .robots
+                .iter()
+                .map(|r| match r.goal {
+                    Some(g) => format!("robot {} -> ({:.3}, {:.3})", r.id, g.x, g.y),
+                    None => format!("robot {}", r.id),
+                })
+                .collect(),
+            TaskSpec::Swarm { targets, object, .. } => {
+                targets.iter().map(|t| format!("object {object} -> ({:.3}, {:.3})", t[0], t[1])).collect()
+            }
+            TaskSpec::Push { object, target, .. } => {
+                vec![format!("object {object} -> ({:.3}, {:.3}, {:.3})", target[0], target[1], target[2])]
+            }
+        }
+    }
+
+    pub(crate) fn summarize(&self, frame: &WorldFrame, success: bool, reason: String, metrics: Metrics) -> RunSummary {
+        RunSummary {
+            scenario: self.sc.name.clone(),
+            seed: self.sc.seed,
+            success,
+            reason,
+            sim_time_s: frame.time_s,
+            wall_time_s: 0.0,
+            ticks: frame.seq,
+            robots: self.sc.robots.len() as u32,
+            processes: 0,
+            targets: self
+                .target_names()
+                .into_iter()
+                .zip(&self.reached)
+                .map(|(name, t)| TargetResult { name, reached_at_s: *t })
+                .collect(),
+            metrics,
+        }
+    }
+}

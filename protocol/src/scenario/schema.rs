@@ -1,0 +1,490 @@
+//! The resolved scenario's types: what a run is made of, every default filled in. The
+//! file's own shape (the same names, a few flat where these nest) is [`super::raw`].
+
+use crate::messages::SwarmParams;
+use mechanics::geometry as geo;
+use mechanics::shapes;
+use mechanics::P2;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Simulation and control timing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSpec {
+    /// Control tick: one world frame and one command per robot per tick, s.
+    pub tick_s: f64,
+    /// Physics substep inside a tick, s (1–5 ms).
+    pub physics_dt_s: f64,
+    /// The run fails when the task is not done by this simulated time, s.
+    pub limit_s: f64,
+    /// Lockstep: wall-clock time to wait for a missing agent before stepping without it, s.
+    pub lockstep_timeout_s: f64,
+    /// A robot with no command fresher than this holds still, s.
+    pub watchdog_s: f64,
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        Self { tick_s: 0.05, physics_dt_s: 0.005, limit_s: 60.0, lockstep_timeout_s: 2.0, watchdog_s: 0.25 }
+    }
+}
+
+impl TimeSpec {
+    /// Physics substeps per tick.
+    pub fn substeps(&self) -> u32 {
+        (self.tick_s / self.physics_dt_s).round().max(1.0) as u32
+    }
+    /// Ticks before the time limit.
+    pub fn max_ticks(&self) -> u64 {
+        (self.limit_s / self.tick_s).ceil() as u64
+    }
+}
+
+/// The rectangular workspace Q.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Arena {
+    /// [x_min, x_max], m.
+    pub x: [f64; 2],
+    /// [y_min, y_max], m.
+    pub y: [f64; 2],
+    /// Whether the simulator puts walls around the arena.
+    #[serde(default = "yes")]
+    pub walls: bool,
+    /// Friction of walls and obstacles against bodies.
+    #[serde(default = "default_wall_friction")]
+    pub wall_friction: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn default_wall_friction() -> f64 {
+    0.3
+}
+
+impl Arena {
+    pub fn contains(&self, p: P2, margin: f64) -> bool {
+        p[0] >= self.x[0] + margin
+            && p[0] <= self.x[1] - margin
+            && p[1] >= self.y[0] + margin
+            && p[1] <= self.y[1] - margin
+    }
+}
+
+/// A static obstacle, in world coordinates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Obstacle {
+    Circle {
+        center: P2,
+        radius: f64,
+    },
+    Box {
+        center: P2,
+        size: P2,
+        #[serde(default)]
+        angle: f64,
+    },
+    Polygon {
+        points: Vec<P2>,
+    },
+}
+
+impl Obstacle {
+    /// The obstacle as a world polygon (circles as 32-gons), for plotting and checks.
+    pub fn outline(&self) -> Vec<P2> {
+        match self {
+            Obstacle::Circle { center, radius } => {
+                geo::transform(&shapes::regular_polygon(32, *radius), center[0], center[1], 0.0)
+            }
+            Obstacle::Box { center, size, angle } => {
+                geo::transform(&shapes::rectangle(size[0], size[1]), center[0], center[1], *angle)
+            }
+            Obstacle::Polygon { points } => {
+                let mut p = points.clone();
+                if geo::signed_area(&p) < 0.0 {
+                    p.reverse();
+                }
+                p
+            }
+        }
+    }
+
+    pub(super) fn overlaps_disc(&self, c: P2, r: f64) -> bool {
+        match self {
+            Obstacle::Circle { center, radius } => geo::dist(*center, c) < radius + r,
+            _ => geo::disc_overlaps_polygon(c, r, &self.outline()),
+        }
+    }
+
+    pub(super) fn overlaps_polygon(&self, poly: &[P2]) -> bool {
+        match self {
+            Obstacle::Circle { center, radius } => geo::disc_overlaps_polygon(*center, *radius, poly),
+            _ => geo::polygons_overlap(&self.outline(), poly),
+        }
+    }
+}
+
+/// The robot's contact shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Bumper {
+    /// The round body itself.
+    Round,
+    /// A flat plate across the front (thesis ch. 2): `width` across, its front face
+    /// `offset` ahead of the axle centre, `thickness` deep.
+    Flat {
+        width: f64,
+        offset: f64,
+        #[serde(default = "default_bumper_thickness")]
+        thickness: f64,
+    },
+}
+
+fn default_bumper_thickness() -> f64 {
+    0.005
+}
+
+/// A differential-drive robot model; the defaults are the e-puck.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotModel {
+    pub name: String,
+    pub body_radius: f64,
+    pub wheel_radius: f64,
+    pub axle_length: f64,
+    pub steps_per_rev: u32,
+    pub max_steps_per_s: u32,
+    pub mass: f64,
+    pub height: f64,
+    /// Coulomb friction between the tyres and the floor: bounds the traction force.
+    pub wheel_friction: f64,
+    /// Friction between the robot's body or bumper and what it touches.
+    pub contact_friction: f64,
+    pub bumper: Bumper,
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        Self {
+            name: "e-puck".into(),
+            body_radius: 0.037,
+            wheel_radius: 0.0205,
+            axle_length: 0.053,
+            steps_per_rev: 1000,
+            max_steps_per_s: 1000,
+            mass: 0.15,
+            height: 0.05,
+            wheel_friction: 0.8,
+            contact_friction: 0.3,
+            bumper: Bumper::Round,
+        }
+    }
+}
+
+impl RobotModel {
+    /// Largest wheel angular speed, rad/s.
+    pub fn max_wheel_rad_s(&self) -> f64 {
+        self.max_steps_per_s as f64 / self.steps_per_rev as f64 * std::f64::consts::TAU
+    }
+    /// Radius of the disc about the axle centre that holds the body and the bumper.
+    pub fn footprint_radius(&self) -> f64 {
+        match &self.bumper {
+            Bumper::Round => self.body_radius,
+            Bumper::Flat { width, offset, .. } => self.body_radius.max(offset.hypot(width / 2.0)),
+        }
+    }
+    pub fn diff_drive(&self) -> mechanics::kinematics::DiffDrive {
+        mechanics::kinematics::DiffDrive {
+            wheel_radius: self.wheel_radius,
+            axle_length: self.axle_length,
+            max_wheel_rad_s: self.max_wheel_rad_s(),
+        }
+    }
+}
+
+/// An object outline in its own frame (centred on its centre of mass by the loader).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    Rectangle {
+        width: f64,
+        height: f64,
+    },
+    /// Regular polygon of circumradius `radius` (an octagon: `sides = 8`).
+    RegularPolygon {
+        sides: u32,
+        radius: f64,
+    },
+    /// Ellipse of semi-axes `a` (along the object's x) and `b`.
+    Ellipse {
+        a: f64,
+        b: f64,
+    },
+    Circle {
+        radius: f64,
+    },
+    /// Non-convex flower: radius between `inner` and `outer`, `petals` lobes.
+    Flower {
+        petals: u32,
+        outer: f64,
+        inner: f64,
+    },
+    /// Any simple polygon, vertices in the object's frame.
+    Polygon {
+        points: Vec<P2>,
+    },
+}
+
+impl Shape {
+    /// The outline as a CCW polygon centred on its area centroid.
+    pub fn outline(&self) -> Vec<P2> {
+        let raw = match self {
+            Shape::Rectangle { width, height } => shapes::rectangle(*width, *height),
+            Shape::RegularPolygon { sides, radius } => shapes::regular_polygon(*sides, *radius),
+            Shape::Ellipse { a, b } => shapes::ellipse(*a, *b, 64),
+            Shape::Circle { radius } => shapes::regular_polygon(48, *radius),
+            Shape::Flower { petals, outer, inner } => shapes::flower(*petals, *outer, *inner, 120),
+            Shape::Polygon { points } => points.clone(),
+        };
+        shapes::centred_ccw(raw)
+    }
+}
+
+/// A movable object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    #[serde(default)]
+    pub name: String,
+    pub shape: Shape,
+    /// [x, y, θ] of the centre of mass.
+    pub pose: [f64; 3],
+    pub mass: f64,
+    /// Coulomb friction against the floor.
+    pub floor_friction: f64,
+    /// Friction against robots and other objects.
+    #[serde(default = "default_contact_friction")]
+    pub contact_friction: f64,
+    #[serde(default = "default_object_height")]
+    pub height: f64,
+    /// How the plant models the floor under the object.
+    #[serde(default)]
+    pub support: Support,
+}
+
+/// The plant's model of an object's floor friction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Support {
+    /// A hidden square foot in rapier's contact solver: isotropic μ m g and a largest
+    /// torque μ m g c, but force and torque limited independently (a cylinder-shaped
+    /// limit surface), so a push off the centre slides the object without turning it
+    /// until the torque alone exceeds μ m g c.
+    #[default]
+    Foot,
+    /// Coulomb friction distributed over the footprint: 64 support points of uniform
+    /// pressure, each with its own bounded friction force against its own slip, so that
+    /// force and torque are coupled as on a real floor (thesis §2.1, the limit surface).
+    Distributed,
+}
+
+fn default_contact_friction() -> f64 {
+    0.3
+}
+fn default_object_height() -> f64 {
+    0.05
+}
+
+/// A goal: [x, y] or [x, y, θ].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Goal {
+    pub x: f64,
+    pub y: f64,
+    pub theta: Option<f64>,
+}
+
+/// One robot, resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RobotSpec {
+    pub id: u32,
+    pub pose: [f64; 3],
+    pub goal: Option<Goal>,
+}
+
+/// The task of the run, resolved (the file's form is [`super::raw::RawTask`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TaskSpec {
+    /// Every robot drives to its own goal.
+    Goto { tolerance_m: f64, heading_tolerance_rad: f64 },
+    /// Swarm pushing (thesis ch. 4): the robots cover a density that the potential field
+    /// steers round the object, pushing it through `targets`.
+    Swarm {
+        /// Object target points, in order.
+        targets: Vec<[f64; 2]>,
+        /// A target is reached when the object's centre is this close, m.
+        tolerance_m: f64,
+        /// Who computes the swarm mean: the coordinator, or every agent by consensus.
+        mean: MeanSource,
+        /// Index of the pushed object.
+        object: u32,
+        /// The density and coverage parameters, as the task message carries them.
+        params: SwarmParams,
+        /// For the metric δ = T / (l / s) of thesis §4.3.2: the path length l, m ...
+        delta_path_m: Option<f64>,
+        /// ... and the object size s, m.
+        delta_object_size_m: Option<f64>,
+        /// The run fails early, as stalled, when the object has moved less than 1 cm for
+        /// this long, s, counted from the start too. Off when absent.
+        stall_s: Option<f64>,
+    },
+    /// Single-robot pushing (thesis ch. 2): robot `robot` moves object `object` to
+    /// `target` [x, y, θ] by pushing, planning around the obstacles.
+    Push {
+        robot: u32,
+        object: u32,
+        target: [f64; 3],
+        /// The run succeeds when the behaviour has executed its plan and the object is
+        /// this close to the target, m and rad.
+        tolerance_m: f64,
+        heading_tolerance_rad: f64,
+    },
+}
+
+/// Who estimates the swarm mean p̄.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MeanSource {
+    #[default]
+    Coordinator,
+    Consensus,
+}
+
+/// Parameters of the `goto` behaviour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GotoParams {
+    /// Proportional gain of u = k (goal − p_B), 1/s.
+    pub gain: f64,
+    /// Distance b of the controlled point ahead of the axle, m.
+    pub lookahead_m: f64,
+    /// Gain of the final turn to the goal heading, 1/s.
+    pub turn_gain: f64,
+    /// Fraction of the robot's top speed the behaviour may use.
+    pub speed_fraction: f64,
+}
+
+impl Default for GotoParams {
+    fn default() -> Self {
+        Self { gain: 2.0, lookahead_m: 0.02, turn_gain: 3.0, speed_fraction: 1.0 }
+    }
+}
+
+/// Parameters of the single-robot pushing behaviour (thesis ch. 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct PushParams {
+    /// Robot speed while pushing, m/s.
+    pub push_speed: f64,
+    /// Robot speed while positioning, m/s.
+    pub travel_speed: f64,
+    /// Robot speed of the final approach to contact, m/s.
+    pub approach_speed: f64,
+    /// Stand-off for the approach, m: positioning routes the robot to this distance plus
+    /// 4 cm behind the pushing pose (less near a wall) and turns it there to face the
+    /// side; the approach drives the rest straight.
+    pub safe_distance_m: f64,
+    /// Floor friction the controller and planner assume (None: the object's own); the
+    /// plant may differ by `noise.friction_mismatch`.
+    pub model_floor_friction: Option<f64>,
+    /// Bumper–object friction the controller assumes (None: the object's contact friction).
+    pub model_contact_friction: Option<f64>,
+    /// The planner and the MPC use r_lim± times this (≥ 1): pushes planned right at the
+    /// stable-pushing limit slide as soon as tracking errs a little (in the plant the
+    /// contact holds from 1.26 r_lim on; simulator test `stable_pushing_…`).
+    pub limit_margin: f64,
+    /// Horizon of the LTV MPC, steps of `time.tick_s`.
+    pub mpc_horizon: usize,
+    /// Occupancy grid cell, m.
+    pub grid_resolution_m: f64,
+    /// Extra clearance kept from obstacles by the planner, m.
+    pub clearance_margin_m: f64,
+    /// Node expansions of the planner's A* (layer 2) before it gives up. 60 left the
+    /// N-shaped Environment 2 unplanned from poses a lost contact leaves (ch2-s6 seed 1:
+    /// failed with 60 after 15.5 s of planning, planned with 200 in 7.0 s).
+    pub planner_expansions: usize,
+    /// Preemptive pushes tried when the planner fails, before the task fails.
+    pub preemptive_tries: u32,
+    /// Re-plans from where the object ended when it missed the target by more than the
+    /// task's tolerance (0 = execute the plan once, as the thesis does).
+    pub corrections: u32,
+    /// Gain α of the robot's pose filter (agent::pose_filter): the estimate moves this
+    /// fraction of the way from the odometry prediction to the motion capture each tick
+    /// (1 = use the measurement as it is).
+    pub pose_filter_gain: f64,
+}
+
+impl Default for PushParams {
+    fn default() -> Self {
+        Self {
+            push_speed: 0.03,
+            travel_speed: 0.06,
+            approach_speed: 0.02,
+            safe_distance_m: 0.06,
+            model_floor_friction: None,
+            model_contact_friction: None,
+            limit_margin: 1.3,
+            mpc_horizon: 15,
+            grid_resolution_m: 0.02,
+            clearance_margin_m: 0.01,
+            planner_expansions: 200,
+            preemptive_tries: 8,
+            corrections: 0,
+            pose_filter_gain: 0.25,
+        }
+    }
+}
+
+/// Controller parameters, per behaviour.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSpec {
+    pub goto: GotoParams,
+    pub push: PushParams,
+}
+
+/// Measurement noise and latency of the motion-capture stand-in.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSpec {
+    /// Standard deviation of position noise, m.
+    pub pose_std_m: f64,
+    /// Standard deviation of heading noise, rad.
+    pub pose_std_rad: f64,
+    /// Frames are published this many ticks late.
+    pub latency_ticks: u32,
+    /// The plant's floor friction of every object is its nominal value times
+    /// (1 + u), u drawn uniformly from [−m, m] with the run's seed: the controller's
+    /// model is off by up to this fraction.
+    pub friction_mismatch: f64,
+}
+
+/// A resolved scenario: every robot placed, every default filled in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub seed: u64,
+    pub time: TimeSpec,
+    pub arena: Arena,
+    pub obstacles: Vec<Obstacle>,
+    pub robot_model: RobotModel,
+    pub robots: Vec<RobotSpec>,
+    pub objects: Vec<ObjectSpec>,
+    pub task: TaskSpec,
+    pub controller: ControllerSpec,
+    pub noise: NoiseSpec,
+}
