@@ -155,7 +155,10 @@ enum Cmd {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
-    /// Write the JSON Schemas of every message into a folder.
+    /// Write the JSON Schemas of every message, of the resolved scenario and of the
+    /// scenario file into a folder (one `<Name>.json` each).
+    ///
+    /// Example: `pushswarm schema schemas/`
     Schema { dir: PathBuf },
 }
 
@@ -372,20 +375,10 @@ fn replay(mcap: &std::path::Path, robot: Option<u32>, scenario: Option<&std::pat
 }
 
 fn write_schemas(dir: &std::path::Path) -> std::io::Result<()> {
-    use protocol::*;
     std::fs::create_dir_all(dir)?;
-    let all = [
-        ("WorldFrame", serde_json::to_string_pretty(&schemars::schema_for!(WorldFrame))),
-        ("WheelCommand", serde_json::to_string_pretty(&schemars::schema_for!(WheelCommand))),
-        ("Task", serde_json::to_string_pretty(&schemars::schema_for!(Task))),
-        ("Targets", serde_json::to_string_pretty(&schemars::schema_for!(Targets))),
-        ("AgentStatus", serde_json::to_string_pretty(&schemars::schema_for!(AgentStatus))),
-        ("RunSummary", serde_json::to_string_pretty(&schemars::schema_for!(RunSummary))),
-        ("SimStats", serde_json::to_string_pretty(&schemars::schema_for!(SimStats))),
-        ("Scenario", serde_json::to_string_pretty(&schemars::schema_for!(Scenario))),
-    ];
-    for (name, s) in all {
-        std::fs::write(dir.join(format!("{name}.json")), s.map_err(std::io::Error::other)?)?;
+    for (name, schema) in protocol::schemas::all() {
+        let text = serde_json::to_string_pretty(&schema).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(format!("{name}.json")), text)?;
     }
     Ok(())
 }

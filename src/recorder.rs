@@ -6,8 +6,7 @@
 use crate::scene;
 use mechanics::P2;
 use protocol::scenario::Scenario;
-use protocol::{AgentStatus, RunSummary, SimStats, Targets, Task, WheelCommand, WorldFrame};
-use schemars::JsonSchema;
+use protocol::{AgentStatus, RunSummary, SimStats, Task, WorldFrame};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -59,23 +58,22 @@ fn kind_of(root: &str, key: &str) -> Kind {
     }
 }
 
-fn schema_of<T: JsonSchema>() -> Vec<u8> {
-    serde_json::to_vec(&schemars::schema_for!(T)).expect("schemas serialise")
-}
-
-fn schema(kind: Kind) -> Option<(&'static str, Vec<u8>)> {
-    Some(match kind {
-        Kind::Frame => ("pushswarm.WorldFrame", schema_of::<WorldFrame>()),
-        Kind::Task => ("pushswarm.Task", schema_of::<Task>()),
-        Kind::Targets => ("pushswarm.Targets", schema_of::<Targets>()),
-        Kind::Tick => ("pushswarm.TickAck", schema_of::<protocol::TickAck>()),
-        Kind::Density => ("pushswarm.Density", schema_of::<protocol::Density>()),
-        Kind::Summary => ("pushswarm.RunSummary", schema_of::<RunSummary>()),
-        Kind::SimStats => ("pushswarm.SimStats", schema_of::<SimStats>()),
-        Kind::Cmd => ("pushswarm.WheelCommand", schema_of::<WheelCommand>()),
-        Kind::Status => ("pushswarm.AgentStatus", schema_of::<AgentStatus>()),
+/// The registry's name and schema of a kind of message.
+fn schema(kind: Kind) -> Option<(String, Vec<u8>)> {
+    let short = match kind {
+        Kind::Frame => "WorldFrame",
+        Kind::Task => "Task",
+        Kind::Targets => "Targets",
+        Kind::Tick => "TickAck",
+        Kind::Density => "Density",
+        Kind::Summary => "RunSummary",
+        Kind::SimStats => "SimStats",
+        Kind::Cmd => "WheelCommand",
+        Kind::Status => "AgentStatus",
         Kind::Other => return None,
-    })
+    };
+    let (_, s) = protocol::schemas::messages().into_iter().find(|(n, _)| *n == short)?;
+    Some((protocol::schemas::name(short), serde_json::to_vec(&s).ok()?))
 }
 
 #[derive(Deserialize)]
@@ -164,7 +162,7 @@ impl Recorder {
             Some(s) => *s,
             None => {
                 let id = match schema(kind) {
-                    Some((name, data)) => self.w.add_schema(name, "jsonschema", &data)?,
+                    Some((name, data)) => self.w.add_schema(&name, "jsonschema", &data)?,
                     None => 0,
                 };
                 self.schemas.insert(kind, id);

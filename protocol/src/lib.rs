@@ -8,6 +8,7 @@ pub mod codec;
 pub mod keys;
 pub mod messages;
 pub mod scenario;
+pub mod schemas;
 pub mod summary;
 
 pub use codec::{decode, encode, DecodeError, RejectCounter, Validate};

@@ -1,0 +1,123 @@
+//! Motion within a phase: turns in place, and trajectories tracked by the LTV MPC with
+//! the pushing constraint (2.57) while pushing and disc obstacles (2.58) always.
+
+use super::{Motion, Solo};
+use crate::supervisor::Phase;
+use control::error_model::State;
+use control::ltv_mpc::{DiscObstacle, PushConstraint};
+use control::reference::Trajectory;
+use mechanics::geometry as geo;
+use mechanics::kinematics::wrap_angle;
+use mechanics::P2;
+use planner::cubic::Pose;
+
+impl Solo {
+    pub(super) fn track(&mut self, path: &[P2], speed: f64, reverse: bool) {
+        let mut pts: Vec<P2> = Vec::with_capacity(path.len());
+        for p in path {
+            if pts.last().is_none_or(|q: &P2| geo::dist(*q, *p) > 1e-6) {
+                pts.push(*p);
+            }
+        }
+        if pts.len() < 2 {
+            self.motion = Motion::Hold;
+            return;
+        }
+        let traj = Trajectory::along(&pts, speed, 0.1, self.dt, reverse);
+        self.mpc.reset();
+        // Turn first towards the direction the trajectory starts in, unless pushing.
+        let h0 = traj.points[0].theta;
+        self.motion = Motion::Track { traj, t: 0.0 };
+        if self.phase == Phase::Positioning {
+            self.pending_turn(h0);
+        }
+    }
+
+    /// Before a positioning route: a turn in place to its initial heading, then the route.
+    pub(super) fn pending_turn(&mut self, heading: f64) {
+        if let Motion::Track { traj, .. } = &self.motion {
+            self.pre_turn = Some((heading, traj.clone()));
+            self.motion = Motion::Turn(heading);
+        }
+    }
+
+    pub(super) fn drive_motion(&mut self, r: Pose, o: Pose) -> (f64, f64) {
+        match &mut self.motion {
+            Motion::Hold => (0.0, 0.0),
+            Motion::Turn(h) => {
+                let err = wrap_angle(*h - r[2]);
+                let w_max = self.drive.max_speed() / (self.drive.axle_length / 2.0) * 0.5;
+                (0.0, (3.0 * err).clamp(-w_max, w_max))
+            }
+            Motion::Track { t, .. } => {
+                let state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
+                let time = *t;
+                *t += self.dt;
+                let push = self.push_constraint(r, o);
+                self.collect_obstacles(r, o);
+                let Motion::Track { traj, .. } = &self.motion else { unreachable!() };
+                let out = self.mpc.step(&state, traj, time, push, &self.obstacles);
+                self.report.mpc_steps += 1;
+                if !out.solved {
+                    self.report.mpc_failures += 1;
+                }
+                self.solve_ms.push(out.solve_time_s * 1e3);
+                if self.phase == Phase::Pushing {
+                    self.watch_contact(r, o);
+                }
+                (out.v, out.omega)
+            }
+        }
+    }
+
+    pub(super) fn motion_finished(&mut self, r: Pose) -> bool {
+        match &self.motion {
+            Motion::Hold => true,
+            Motion::Turn(h) => {
+                if wrap_angle(*h - r[2]).abs() < 0.03 {
+                    if let Some((_, traj)) = self.pre_turn.take() {
+                        self.mpc.reset();
+                        self.motion = Motion::Track { traj, t: 0.0 };
+                        return false;
+                    }
+                    return true;
+                }
+                false
+            }
+            Motion::Track { traj, t } => {
+                let end = traj.end();
+                let close = geo::dist([r[0], r[1]], [end.x, end.y]) < 0.01;
+                *t >= traj.duration() + 0.5 && (close || *t >= traj.duration() + 4.0)
+            }
+        }
+    }
+
+    /// (2.57) while pushing: r_lim± of the side and the object's lateral offset in the
+    /// robot's frame, measured now, relative to the planned contact.
+    pub(super) fn push_constraint(&self, r: Pose, o: Pose) -> Option<PushConstraint> {
+        if self.phase != Phase::Pushing {
+            return None;
+        }
+        let seg = self.current.as_ref()?;
+        let lim = self.pusher.sides[seg.side].limits;
+        let y_in = |robot: Pose| -(robot[2].sin()) * (o[0] - robot[0]) + robot[2].cos() * (o[1] - robot[1]);
+        let nominal = y_in(self.pusher.robot_pose(o, seg.side));
+        Some(PushConstraint { r_plus: lim.plus, r_minus: lim.minus, y_or: y_in(r) - nominal })
+    }
+
+    /// Disc obstacles for the MPC (2.58): occupied cells near the robot, and the object
+    /// while positioning.
+    pub(super) fn collect_obstacles(&mut self, r: Pose, o: Pose) {
+        self.obstacles.clear();
+        let cell_r = self.grid.resolution * std::f64::consts::FRAC_1_SQRT_2 + self.body_radius + 0.005;
+        for c in &self.cells {
+            if geo::dist(*c, [r[0], r[1]]) < 0.3 {
+                self.obstacles.push(DiscObstacle { center: *c, radius: cell_r });
+            }
+        }
+        if self.phase == Phase::Positioning {
+            let radius = self.circumradius + self.body_radius + 0.005;
+            self.obstacles.push(DiscObstacle { center: [o[0], o[1]], radius });
+        }
+    }
+}
