@@ -207,6 +207,7 @@ pub fn mpc_step(horizon: usize, steps: usize) -> MpcBench {
     let obstacles: Vec<DiscObstacle> =
         (0..6).map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 }).collect();
     let mut mpc = LtvMpc::new(MpcParams { horizon, ..MpcParams::default() });
+    mpc.set_stopwatch(mechanics::timing::Stopwatch::new(Some(crate::wall_clock)));
     let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
     let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
     let mut times = Vec::with_capacity(steps);

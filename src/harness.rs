@@ -44,7 +44,11 @@ impl Harness {
         let agents = (0..sc.robots.len() as u32)
             .map(|id| AgentCore {
                 id,
-                agent: Agent::new(id, sc),
+                agent: {
+                    let mut a = Agent::new(id, sc);
+                    a.time_with(crate::wall_clock);
+                    a
+                },
                 inbox: Inbox::new(Clock::Lockstep),
                 rejects: RejectCounter::default(),
             })

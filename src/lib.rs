@@ -17,3 +17,10 @@ pub mod scene;
 pub mod session;
 
 pub use launcher::{run, RunOptions, RunOutcome, Transport};
+
+/// The shells' clock for the cores' timing counters ([`mechanics::timing`]): seconds
+/// since this process first read it.
+pub fn wall_clock() -> f64 {
+    static ORIGIN: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    ORIGIN.get_or_init(std::time::Instant::now).elapsed().as_secs_f64()
+}

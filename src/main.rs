@@ -139,6 +139,17 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         out: PathBuf,
     },
+    /// Plan a push scenario without running it: the pushes (side, start, end, points,
+    /// preemptive or not) the pushing robot would execute, and the planning time.
+    ///
+    /// Example: `pushswarm plan scenarios/thesis/ch2-s5.toml --from 0.4,0.3,0`
+    Plan {
+        /// A scenario with `mode = "push"`.
+        scenario: PathBuf,
+        /// Plan from this object pose `x,y,theta` instead of the scenario's.
+        #[arg(long, value_parser = parse_pose)]
+        from: Option<[f64; 3]>,
+    },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
     /// Exit 0 when identical, 1 when they differ.
@@ -338,12 +349,60 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Cmd::Plan { scenario, from } => plan(&scenario, from),
         Cmd::Replay { mcap, robot, scenario } => replay(&mcap, robot, scenario.as_deref()),
         Cmd::Schema { dir } => {
             if let Err(e) = write_schemas(&dir) {
                 return fail(e);
             }
             ExitCode::SUCCESS
+        }
+    }
+}
+
+fn parse_pose(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    match v[..] {
+        [x, y, t] if v.iter().all(|x| x.is_finite()) => Ok([x, y, t]),
+        _ => Err(format!("expected x,y,theta (three finite numbers), got {s:?}")),
+    }
+}
+
+fn plan(path: &std::path::Path, from: Option<[f64; 3]>) -> ExitCode {
+    let sc = match protocol::scenario::load(path) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let protocol::scenario::TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = sc.task
+    else {
+        return fail(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));
+    };
+    let stopwatch = mechanics::timing::Stopwatch::new(Some(pushswarm::wall_clock));
+    let mut solo = match agent::solo::Solo::new(robot, object, &sc, (tolerance_m, heading_tolerance_rad), stopwatch) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let from = from.unwrap_or(sc.objects[object as usize].pose);
+    let (plan, took) = stopwatch.time(|| solo.debug_plan(from, target));
+    match plan {
+        Ok(plan) => {
+            println!("planned in {took:.2} s: {} pushes", plan.len());
+            for seg in plan {
+                println!(
+                    "  side {} from {:.3?} to {:.3?}, {} points{}",
+                    seg.side,
+                    seg.start,
+                    seg.path.last().copied().unwrap_or_default(),
+                    seg.path.len(),
+                    if seg.preemptive { ", preemptive" } else { "" }
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            println!("no plan after {took:.2} s: {e}");
+            ExitCode::from(1)
         }
     }
 }

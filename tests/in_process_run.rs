@@ -1,24 +1,16 @@
 //! Whole scenarios in one process, every role with its own Zenoh session over a real
 //! router on loopback, lockstep.
 
+mod common;
+
+use common::{scenario, Layout};
 use pushswarm::recorder::read_topic;
 use pushswarm::{run, RunOptions};
-use std::path::{Path, PathBuf};
-
-fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
-}
+use std::path::Path;
 
 async fn run_in(dir: &Path, name: &str, in_process: bool) -> pushswarm::RunOutcome {
-    run(RunOptions {
-        scenario: scenario(name),
-        out: Some(dir.to_path_buf()),
-        in_process,
-        exe: Some(PathBuf::from(env!("CARGO_BIN_EXE_pushswarm"))),
-        ..Default::default()
-    })
-    .await
-    .unwrap_or_else(|e| panic!("{name}: {e}"))
+    let layout = if in_process { Layout::InProcess } else { Layout::MultiProcess };
+    common::run_in(&scenario(name), dir, layout).await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -13,14 +13,7 @@ fn frame(seq: u64) -> Vec<u8> {
         seq,
         time_s: seq as f64 * 0.05,
         task_version: 1,
-        robots: vec![protocol::RobotState {
-            id: 0,
-            pose: protocol::Pose2::new(0.1, 0.2, 0.3),
-            twist: Default::default(),
-            beacon: None,
-            phase: None,
-            failure: None,
-        }],
+        robots: vec![protocol::RobotState::at(0, protocol::Pose2::new(0.1, 0.2, 0.3))],
         objects: vec![],
     };
     protocol::encode(&f)

@@ -2,16 +2,14 @@
 //! and pushes the 9 cm box through the narrow passage of Environment 1 to scenario 1's
 //! target (1.3, 0.75, 0), under pose noise and a floor-friction mismatch.
 
-use pushswarm::{run, RunOptions};
-use std::path::Path;
+mod common;
+
+use common::{run_in, scenario, topic, Layout};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_robot_pushes_the_box_through_the_passage() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch2-s1.toml");
     let tmp = tempfile::tempdir().unwrap();
-    let o = run(RunOptions { scenario: p, out: Some(tmp.path().join("out")), in_process: true, ..Default::default() })
-        .await
-        .unwrap();
+    let o = run_in(&scenario("thesis/ch2-s1.toml"), &tmp.path().join("out"), Layout::Harness).await;
     assert!(o.summary.success, "{:?}", o.summary);
     let m = &o.summary.metrics;
     let r = m.report.as_ref().expect("the pushing robot reported");
@@ -21,7 +19,7 @@ async fn one_robot_pushes_the_box_through_the_passage() {
     assert!(pos < 0.02 && rot < 0.06, "ended {pos} m and {rot} rad from the target");
     assert!(r.pushes >= 1 && r.mpc_steps > 100);
     // The FSM's phases went into the recording: it positioned, approached and pushed.
-    let statuses = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "robot/0/status").unwrap();
+    let statuses = topic(&o, "robot/0/status");
     let states: Vec<protocol::AgentState> =
         statuses.iter().map(|b| serde_json::from_slice::<protocol::AgentStatus>(b).unwrap().state).collect();
     use protocol::AgentState::{Approach, Done, Positioning, Pushing};
@@ -30,19 +28,13 @@ async fn one_robot_pushes_the_box_through_the_passage() {
     }
 }
 
-/// A thesis scenario with a seed, in one process; the temporary folder holds its outputs.
+/// A thesis scenario with a seed, through the harness; the temporary folder holds its
+/// outputs.
 async fn run_thesis(name: &str, seed: u64) -> (tempfile::TempDir, pushswarm::RunOutcome) {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/thesis/{name}.toml"));
     let tmp = tempfile::tempdir().unwrap();
-    let o = run(RunOptions {
-        scenario: p,
-        out: Some(tmp.path().join("out")),
-        in_process: true,
-        seed: Some(seed),
-        ..Default::default()
-    })
-    .await
-    .unwrap();
+    let mut opts = common::options(&scenario(&format!("thesis/{name}.toml")), &tmp.path().join("out"), Layout::Harness);
+    opts.seed = Some(seed);
+    let o = pushswarm::run(opts).await.unwrap_or_else(|e| panic!("{name}: {e}"));
     (tmp, o)
 }
 
@@ -68,7 +60,7 @@ async fn side_changes_in_the_n_do_not_knock_the_box() {
 async fn positioning_does_not_move_the_box() {
     let (_tmp, o) = run_thesis("ch2-s4", 10).await;
     assert!(o.summary.success, "{:?}", o.summary);
-    let frames = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/frame").unwrap();
+    let frames = topic(&o, "/frame");
     // Box pose at the first and the last frame of each positioning phase (the phase the
     // robot's previous command reported, relayed in the frame).
     let mut spans: Vec<([f64; 3], [f64; 3])> = Vec::new();

@@ -3,33 +3,15 @@
 //! target of Table 4.1; the same with the swarm mean estimated by consensus; and twenty
 //! agents with the thesis's round density (σ_y = σ_x), which needs the per-robot field.
 
-use pushswarm::{run, RunOptions};
-use std::path::Path;
+mod common;
 
+use common::{run_in, topic, Layout};
+
+/// A chapter-4 scenario cut to its first target, run through the harness.
 async fn first_target(scenario: &str, mean: &str) -> (tempfile::TempDir, pushswarm::RunOutcome) {
-    let src =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis").join(scenario)).unwrap();
-    let src = src
-        .lines()
-        .map(|l| {
-            if l.starts_with("targets =") {
-                "targets = [[2.0, 2.0]]".to_string()
-            } else if l.starts_with("limit_s =") {
-                "limit_s = 300.0".to_string()
-            } else if l.starts_with("mean =") {
-                format!("mean = \"{mean}\"")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
     let tmp = tempfile::tempdir().unwrap();
-    let p = tmp.path().join("octagon-first-target.toml");
-    std::fs::write(&p, src).unwrap();
-    let o = run(RunOptions { scenario: p, out: Some(tmp.path().join("out")), in_process: true, ..Default::default() })
-        .await
-        .unwrap();
+    let p = common::first_target(&format!("thesis/{scenario}"), tmp.path(), mean);
+    let o = run_in(&p, &tmp.path().join("out"), Layout::Harness).await;
     (tmp, o)
 }
 
@@ -40,7 +22,7 @@ async fn eight_robots_push_an_octagon_to_the_first_target() {
     let t = o.summary.targets[0].reached_at_s.unwrap();
     // 2.83 m in under 300 s, by robots that cannot move it alone (plant test).
     assert!(t < 300.0, "{t}");
-    let frames = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/density").unwrap();
+    let frames = topic(&o, "/density");
     assert!(frames.len() as u64 >= o.summary.ticks, "a density every tick");
 }
 
@@ -54,7 +36,7 @@ async fn with_a_consensus_mean_too() {
     // even the worst agent's estimate stays close on 99 % of ticks.
     let p99 = o.summary.metrics.consensus_error_p99_m.unwrap();
     assert!(p99 < 0.2, "the worst agent within 20 cm on 99 % of ticks: {p99}");
-    let d = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/density").unwrap();
+    let d = topic(&o, "/density");
     assert!(d.is_empty(), "no coordinator density in consensus mode");
 }
 
@@ -62,7 +44,7 @@ async fn with_a_consensus_mean_too() {
 async fn twenty_robots_go_round_the_object_and_push_it() {
     let (_tmp, o) = first_target("ch4-octagon-20.toml", "coordinator").await;
     assert!(o.summary.success, "{:?}", o.summary);
-    let statuses = pushswarm::recorder::read_topic(&o.out_dir.join("run.mcap"), "/status").unwrap();
+    let statuses = topic(&o, "/status");
     let round = statuses.iter().filter(|s| String::from_utf8_lossy(s).contains("\"going_round\"")).count();
     assert!(round > 0, "robots started in front of the object go round it");
 }

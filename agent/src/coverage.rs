@@ -156,3 +156,110 @@ impl Coverage {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{Beacon as WireBeacon, ObjectState, RobotState};
+
+    const ARENA: [f64; 4] = [-2.0, 2.0, -2.0, 2.0];
+
+    fn coverage() -> Coverage {
+        let epuck = protocol::scenario::RobotModel::default();
+        Coverage::new(epuck.diff_drive(), 0.02, ARENA, epuck.body_radius)
+    }
+
+    /// Robots at `poses` (x, y, θ), the object at the origin.
+    fn frame(poses: &[[f64; 3]], beacons: &[Option<WireBeacon>]) -> WorldFrame {
+        WorldFrame {
+            seq: 1,
+            time_s: 0.05,
+            task_version: 1,
+            robots: poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| RobotState {
+                    beacon: beacons.get(i).copied().flatten(),
+                    ..RobotState::at(i as u32, Pose2::new(p[0], p[1], p[2]))
+                })
+                .collect(),
+            objects: vec![ObjectState::at(0, Pose2::new(0.0, 0.0, 0.0))],
+        }
+    }
+
+    fn params(robot_field: bool) -> SwarmParams {
+        SwarmParams { sigma_x: 0.1, sigma_y: 0.075, dt_s: 0.4, gain: 6.0, robot_field, covering_mean: false }
+    }
+
+    /// The coordinator's density, centred at `c`.
+    fn density(c: [f64; 2]) -> Density {
+        Density { seq: 1, time_s: 0.05, center: c, sigma_x: 0.1, sigma_y: 0.1, theta: 0.0, mean: [0.0, 0.0] }
+    }
+
+    #[test]
+    fn a_robot_behind_the_object_covers_the_density_ahead_of_it() {
+        let p = params(true);
+        // Target along +x: the robot at (−0.5, 0) is behind the object, the density
+        // between them; two more robots well away.
+        let step = SwarmStep { params: &p, object: 0, target: Some([1.5, 0.0]), r_man: 0.25 };
+        let f = frame(&[[-0.5, 0.0, 0.0], [-1.5, 1.5, 0.0], [-1.5, -1.5, 0.0]], &[]);
+        let out = coverage().step(0, &f, &step, Some(&density([-0.3, 0.0])));
+        assert_eq!(out.state, AgentState::Covering);
+        assert!(out.beacon.is_none(), "the coordinator's density: no consensus beacon");
+        let (l, r) = out.wheels;
+        assert!(l > 0.0 && r > 0.0, "drives forward, towards the density: {:?}", out.wheels);
+        let d = out.distance.unwrap();
+        assert!(d > 0.05 && d < 0.5, "its cell's centroid lies towards the density: {d}");
+    }
+
+    #[test]
+    fn a_robot_in_front_of_the_object_goes_round_it_with_the_robot_field() {
+        // Between the object and the target: the repulsive sector.
+        let f = frame(&[[0.5, 0.0, 0.0], [-1.5, 1.5, 0.0], [-1.5, -1.5, 0.0]], &[]);
+        let d = density([-0.3, 0.0]);
+        let with = params(true);
+        let step = SwarmStep { params: &with, object: 0, target: Some([1.5, 0.0]), r_man: 0.25 };
+        let out = coverage().step(0, &f, &step, Some(&d));
+        assert_eq!(out.state, AgentState::GoingRound);
+        assert!((out.distance.unwrap() - ROUND_STEP_M).abs() < 1e-9, "a carrot one step along the field");
+        // Without the per-robot field it follows its centroid like any other robot.
+        let without = params(false);
+        let out = coverage().step(0, &f, &SwarmStep { params: &without, ..step }, Some(&d));
+        assert_eq!(out.state, AgentState::Covering);
+    }
+
+    #[test]
+    fn a_robot_outside_the_arena_has_no_cell() {
+        let p = params(false);
+        let step = SwarmStep { params: &p, object: 0, target: Some([1.5, 0.0]), r_man: 0.25 };
+        // Far outside, with another robot between it and the arena: its cell misses Q.
+        let f = frame(&[[5.0, 0.0, 0.0], [0.0, 0.5, 0.0]], &[]);
+        let out = coverage().step(0, &f, &step, Some(&density([0.0, 0.0])));
+        assert_eq!(out.state, AgentState::Outside);
+        // Just outside, nearer than the others: its cell still holds part of Q.
+        let f = frame(&[[2.1, 0.0, 0.0], [0.0, 0.5, 0.0]], &[]);
+        assert_eq!(coverage().step(0, &f, &step, Some(&density([0.0, 0.0]))).state, AgentState::Covering);
+    }
+
+    #[test]
+    fn with_consensus_the_agent_makes_its_own_density_from_its_estimate() {
+        let p = params(false);
+        let step = SwarmStep { params: &p, object: 0, target: Some([1.5, 0.0]), r_man: 0.25 };
+        let poses = [[-0.5, 0.0, 0.0], [-0.6, 0.4, 0.0], [-0.6, -0.4, 0.0]];
+        let mut cov = coverage();
+        // First tick, no beacons yet: the estimate is the robot's own position.
+        let out = cov.step(0, &frame(&poses, &[]), &step, None);
+        let b = out.beacon.expect("consensus mode broadcasts a beacon");
+        assert_eq!(b.mean, [-0.5, 0.0]);
+        assert_eq!(b.degree, 2, "both others are Voronoi neighbours");
+        assert!(b.covering.is_none(), "no covering entries without the covering mean");
+        // Second tick, the neighbours' beacons relayed: the estimate moves towards their
+        // estimates by the Metropolis weights, 1 / (1 + max degree) each.
+        let nb = |m: [f64; 2]| Some(WireBeacon { mean: m, degree: 2, covering: None });
+        let f = frame(&poses, &[None, nb([-0.6, 0.4]), nb([-0.6, -0.4])]);
+        let b = cov.step(0, &f, &step, None).beacon.unwrap();
+        let w = 1.0 / 3.0;
+        let want = [-0.5 + w * (-0.1) * 2.0, 0.0];
+        assert!((b.mean[0] - want[0]).abs() < 1e-12 && b.mean[1].abs() < 1e-12, "{:?} vs {want:?}", b.mean);
+    }
+}

@@ -23,6 +23,8 @@ pub struct Agent {
     coverage: Coverage,
     scenario: Scenario,
     solo: Option<solo::Solo>,
+    /// Times planning and MPC solves when the shell turned it on.
+    stopwatch: mechanics::timing::Stopwatch,
     /// The state and detail of the last status sent (see [`Agent::answer`]).
     last_state: Option<(AgentState, Option<String>)>,
 }
@@ -70,7 +72,14 @@ impl Agent {
             scenario: scenario.clone(),
             solo: None,
             last_state: None,
+            stopwatch: Default::default(),
         }
+    }
+
+    /// Turns the timing counters on (planning and MPC solve times in the push report),
+    /// read from `clock`; off, they are 0 and the agent reads no clock.
+    pub fn time_with(&mut self, clock: mechanics::timing::WallClock) {
+        self.stopwatch = mechanics::timing::Stopwatch::new(Some(clock));
     }
 
     /// Whether a step under this task may take long (planning inside the step), so that
@@ -128,7 +137,13 @@ impl Agent {
                 if *robot == self.id =>
             {
                 if self.solo.is_none() {
-                    match solo::Solo::new(self.id, *object, &self.scenario, (*tolerance_m, *heading_tolerance_rad)) {
+                    match solo::Solo::new(
+                        self.id,
+                        *object,
+                        &self.scenario,
+                        (*tolerance_m, *heading_tolerance_rad),
+                        self.stopwatch,
+                    ) {
                         Ok(s) => self.solo = Some(s),
                         Err(e) => detail = Some(e),
                     }

@@ -93,7 +93,7 @@ pub struct MpcOutput {
     /// Whether the QP was solved (otherwise the robot brakes).
     pub solved: bool,
     pub iterations: u32,
-    /// Wall time of the QP solve alone, s.
+    /// Wall time of the QP solve alone, s (0 unless a stopwatch is set).
     pub solve_time_s: f64,
     /// Largest slack used (0 when every constraint held).
     pub slack: f64,
@@ -139,6 +139,8 @@ pub struct LtvMpc {
     steps: Vec<Step>,
     /// Obstacle scratch: (distance, index) to pick the nearest ones.
     nearest: Vec<(f64, usize)>,
+    /// Times the solve when the shell turned it on.
+    stopwatch: mechanics::timing::Stopwatch,
 }
 
 /// Signs (s_v, s_ω) of the four rows ±v ± ω L/2 ≤ v_max that bound both wheels' speeds.
@@ -153,6 +155,12 @@ fn e_col(p: usize, j: usize, k: usize) -> usize {
 }
 
 impl LtvMpc {
+    /// Times each QP solve (`MpcOutput::solve_time_s`) with the shell's clock; without
+    /// it the solve times are 0.
+    pub fn set_stopwatch(&mut self, s: mechanics::timing::Stopwatch) {
+        self.stopwatch = s;
+    }
+
     pub fn new(p: MpcParams) -> Self {
         assert!(p.horizon >= 2 && p.ts > 0.0);
         let h = p.horizon;
@@ -262,6 +270,7 @@ impl LtvMpc {
             refs: vec![RefPoint::default(); h + 1],
             steps: vec![Step::default(); h],
             nearest: Vec::with_capacity(64),
+            stopwatch: mechanics::timing::Stopwatch::default(),
             p,
             solver,
             a,
@@ -315,9 +324,8 @@ impl LtvMpc {
             && self.solver.update_q(&self.q).is_ok();
         assert!(ok, "clarabel refused a data update: presolve must be off");
         // Timed here: clarabel's own `solve_time` includes the one-off setup.
-        let t0 = std::time::Instant::now();
-        self.solver.solve();
-        let solve_time_s = t0.elapsed().as_secs_f64();
+        let solver = &mut self.solver;
+        let ((), solve_time_s) = self.stopwatch.time(|| solver.solve());
         let sol = &self.solver.solution;
         let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
         let u0 = if solved {

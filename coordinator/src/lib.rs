@@ -149,14 +149,7 @@ impl Coordinator {
                 .sc
                 .robots
                 .iter()
-                .map(|r| protocol::RobotState {
-                    id: r.id,
-                    pose: protocol::Pose2::new(r.pose[0], r.pose[1], r.pose[2]),
-                    twist: Default::default(),
-                    beacon: None,
-                    phase: None,
-                    failure: None,
-                })
+                .map(|r| protocol::RobotState::at(r.id, protocol::Pose2::new(r.pose[0], r.pose[1], r.pose[2])))
                 .collect(),
             objects: self
                 .sc

@@ -18,18 +18,7 @@ fn frame(seq: u64, poses: &[Pose2]) -> WorldFrame {
         seq,
         time_s: seq as f64 * 0.05,
         task_version: 1,
-        robots: poses
-            .iter()
-            .enumerate()
-            .map(|(i, p)| RobotState {
-                id: i as u32,
-                pose: *p,
-                twist: Twist2::default(),
-                beacon: None,
-                phase: None,
-                failure: None,
-            })
-            .collect(),
+        robots: poses.iter().enumerate().map(|(i, p)| RobotState::at(i as u32, *p)).collect(),
         objects: vec![],
     }
 }

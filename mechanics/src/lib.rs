@@ -8,6 +8,7 @@ pub mod kinematics;
 pub mod shapes;
 pub mod stable_push;
 pub mod stats;
+pub mod timing;
 
 /// A point or vector in the plane.
 pub type P2 = [f64; 2];

@@ -174,12 +174,26 @@ pub struct RobotState {
     pub failure: Option<String>,
 }
 
+impl RobotState {
+    /// Robot `id` standing at `pose`, with nothing to relay.
+    pub fn at(id: u32, pose: Pose2) -> Self {
+        Self { id, pose, twist: Twist2::default(), beacon: None, phase: None, failure: None }
+    }
+}
+
 /// One movable object in a world frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ObjectState {
     pub id: u32,
     pub pose: Pose2,
     pub twist: Twist2,
+}
+
+impl ObjectState {
+    /// Object `id` at rest at `pose`.
+    pub fn at(id: u32, pose: Pose2) -> Self {
+        Self { id, pose, twist: Twist2::default() }
+    }
 }
 
 /// Every body's pose and velocity at tick `seq`, like one motion-capture frame.

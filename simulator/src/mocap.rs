@@ -58,3 +58,46 @@ impl Mocap {
         f
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{Pose2, RobotState};
+
+    fn truth(seq: u64) -> WorldFrame {
+        WorldFrame {
+            seq,
+            time_s: seq as f64 * 0.05,
+            task_version: 0,
+            robots: vec![RobotState::at(0, Pose2::new(seq as f64, 0.0, 0.0))],
+            objects: vec![],
+        }
+    }
+
+    fn noise(latency_ticks: u32, std: f64) -> NoiseSpec {
+        NoiseSpec { pose_std_m: std, pose_std_rad: std, latency_ticks, friction_mismatch: 0.0 }
+    }
+
+    #[test]
+    fn frames_come_latency_ticks_late_stamped_now() {
+        let mut m = Mocap::new(&noise(2, 0.0), 1);
+        let seen: Vec<(u64, f64)> = (0..6).map(|k| m.observe(truth(k))).map(|f| (f.seq, f.robots[0].pose.x)).collect();
+        // While the queue fills, the first frame repeats; then each pose is two ticks old.
+        assert_eq!(seen, vec![(0, 0.0), (1, 0.0), (2, 0.0), (3, 1.0), (4, 2.0), (5, 3.0)]);
+        let mut none = Mocap::new(&noise(0, 0.0), 1);
+        assert_eq!(none.observe(truth(4)).robots[0].pose.x, 4.0, "no latency: the truth");
+    }
+
+    #[test]
+    fn pose_noise_is_seeded() {
+        let run = |seed| {
+            let mut m = Mocap::new(&noise(0, 0.01), seed);
+            (0..20).map(|k| m.observe(truth(k)).robots[0].pose).collect::<Vec<_>>()
+        };
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3), run(4));
+        let off: Vec<f64> = run(3).iter().enumerate().map(|(k, p)| p.x - k as f64).collect();
+        let sd = (off.iter().map(|d| d * d).sum::<f64>() / off.len() as f64).sqrt();
+        assert!(sd > 0.003 && sd < 0.03, "about the 1 cm asked for: {sd}");
+    }
+}

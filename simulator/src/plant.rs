@@ -202,7 +202,7 @@ impl Plant {
                 .enumerate()
                 .map(|(i, r)| {
                     let (pose, twist) = self.state(r.handle);
-                    RobotState { id: i as u32, pose, twist, beacon: None, phase: None, failure: None }
+                    RobotState { twist, ..RobotState::at(i as u32, pose) }
                 })
                 .collect(),
             objects: self

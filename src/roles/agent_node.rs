@@ -96,7 +96,9 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
         )
         .into());
     }
-    let agent = Arc::new(Mutex::new(Agent::new(id, &scenario)));
+    let mut agent = Agent::new(id, &scenario);
+    agent.time_with(crate::wall_clock);
+    let agent = Arc::new(Mutex::new(agent));
     let (slow_tx, slow_rx) = std::sync::mpsc::channel::<(WorldFrame, Task, u64)>();
     let state = Arc::new(Mutex::new(State {
         agent: agent.clone(),

@@ -23,6 +23,7 @@ use control::reference::Trajectory;
 use mechanics::geometry as geo;
 use mechanics::kinematics::DiffDrive;
 use mechanics::stable_push::LimitSurface;
+use mechanics::timing::Stopwatch;
 use mechanics::P2;
 use planner::cubic::Pose;
 use planner::grid::OccupancyGrid;
@@ -98,6 +99,7 @@ pub struct Solo {
     lost: u32,
     obstacles: Vec<DiscObstacle>,
     solve_ms: Vec<f64>,
+    stopwatch: Stopwatch,
     pub report: PushReport,
     /// Why it failed, or what it is doing, for the status message.
     pub detail: String,
@@ -105,7 +107,14 @@ pub struct Solo {
 
 impl Solo {
     /// The behaviour of robot `robot` pushing object `object` of the scenario.
-    pub fn new(robot: u32, object: u32, sc: &Scenario, tolerance: (f64, f64)) -> Result<Self, String> {
+    /// Planning and MPC solve times go through `stopwatch` (0 when it is off).
+    pub fn new(
+        robot: u32,
+        object: u32,
+        sc: &Scenario,
+        tolerance: (f64, f64),
+        stopwatch: Stopwatch,
+    ) -> Result<Self, String> {
         let o = sc.objects.get(object as usize).ok_or_else(|| format!("no object {object}"))?;
         let Bumper::Flat { width, offset, .. } = sc.robot_model.bumper else {
             return Err("single-robot pushing needs a flat bumper".into());
@@ -126,14 +135,16 @@ impl Solo {
         let grid = OccupancyGrid::from_polygons(sc.arena.x, sc.arena.y, p.grid_resolution_m, &polys, sc.arena.walls);
         let cells = grid.occupied_centres();
         let drive = sc.robot_model.diff_drive();
-        let mpc = LtvMpc::new(MpcParams {
+        let mut mpc = LtvMpc::new(MpcParams {
             horizon: p.mpc_horizon,
             ts: sc.time.tick_s,
             wheel_speed_max: drive.max_speed() * 0.9,
             axle_length: drive.axle_length,
             ..MpcParams::default()
         });
+        mpc.set_stopwatch(stopwatch);
         Ok(Solo {
+            stopwatch,
             robot,
             object,
             drive,

@@ -11,14 +11,13 @@ use planner::push_plan::{search, SearchParams};
 use planner::rrt_star::{self, RrtParams};
 use planner::PlanError;
 use rand::Rng;
-use std::time::Instant;
 
 impl Solo {
     /// S2: plan from the object's pose; on failure, preemptive pushes (§2.5).
     pub(super) fn plan_and_start(&mut self, r: Pose, o: Pose, target: [f64; 3]) {
-        let t0 = Instant::now();
-        let result = self.plan_with_recovery(o, target);
-        self.report.planning_time_s += t0.elapsed().as_secs_f64();
+        let stopwatch = self.stopwatch;
+        let (result, took) = stopwatch.time(|| self.plan_with_recovery(o, target));
+        self.report.planning_time_s += took;
         let event = match result {
             Ok(segments) => {
                 let pushes = segments.len();
