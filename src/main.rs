@@ -418,15 +418,16 @@ fn replay(mcap: &std::path::Path, robot: Option<u32>, scenario: Option<&std::pat
                 "{} outputs compared, {} differ, {} recorded but not replayed, {} replayed after the recording ended",
                 r.compared, r.differing, r.missing, r.unrecorded
             );
-            match &r.first {
-                Some(d) => {
-                    println!("first difference: {d}");
-                    ExitCode::from(1)
-                }
-                None => {
+            match (&r.first, r.identical()) {
+                (None, true) => {
                     println!("identical");
                     ExitCode::SUCCESS
                 }
+                (Some(d), _) => {
+                    println!("first difference: {d}");
+                    ExitCode::from(1)
+                }
+                (None, false) => ExitCode::from(1),
             }
         }
         Err(e) => fail(e),

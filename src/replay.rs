@@ -74,11 +74,23 @@ impl ReplayReport {
         self.differing == 0 && self.missing == 0
     }
 
-    fn differ(&mut self, d: Difference) {
-        self.differing += 1;
+    /// Keeps `d` if it is the earliest difference so far.
+    fn earliest(&mut self, d: Difference) {
         if self.first.as_ref().is_none_or(|f| d.tick < f.tick) {
             self.first = Some(d);
         }
+    }
+
+    /// A recorded output the replay did not produce.
+    fn not_replayed(&mut self, tick: u64, role: &str, topic: &str, recorded: &[u8], replayed: &str) {
+        self.missing += 1;
+        self.earliest(Difference {
+            tick,
+            role: role.into(),
+            topic: topic.into(),
+            recorded: String::from_utf8_lossy(recorded).into(),
+            replayed: replayed.into(),
+        });
     }
 
     fn compare(&mut self, tick: u64, role: &str, topic: &str, recorded: Option<Vec<u8>>, replayed: &[u8]) {
@@ -87,7 +99,8 @@ impl ReplayReport {
             Some(r) => {
                 self.compared += 1;
                 if r != replayed {
-                    self.differ(Difference {
+                    self.differing += 1;
+                    self.earliest(Difference {
                         tick,
                         role: role.into(),
                         topic: topic.into(),
@@ -132,34 +145,29 @@ fn read(path: &Path) -> Result<(Scenario, Keys, Vec<Recorded>), String> {
     Ok((scenario, Keys::new(run)?, msgs))
 }
 
-/// The report's wall-clock figures ([`protocol::WALL_CLOCK_METRICS`]) set to zero.
-fn blank_wall_clock(r: &mut protocol::PushReport) {
-    r.planning_time_s = 0.0;
-    r.mpc_solve_median_ms = 0.0;
-    r.mpc_solve_p99_ms = 0.0;
-    r.mpc_solve_max_ms = 0.0;
-}
-
-/// A status with its wall-clock figures blanked.
+/// A status with what the transport decides blanked: its wall-clock figures, and the
+/// count of messages the live agent rejected (a replay sees only what was recorded).
 fn timeless_status(bytes: &[u8]) -> Vec<u8> {
     match decode::<AgentStatus>(bytes) {
         Ok(mut s) => {
             if let Some(r) = &mut s.report {
-                blank_wall_clock(r);
+                r.blank_wall_clock();
             }
+            s.rejected_messages = 0;
             encode(&s)
         }
         Err(_) => bytes.to_vec(),
     }
 }
 
-/// A summary with its wall-clock figures blanked (the launcher's fields included).
+/// A summary with what the transport decides blanked: the launcher's fields, and the
+/// pushing robot's report, which is the newest status the coordinator had heard when the
+/// run ended (statuses are not in the lockstep: over Zenoh their arrival against the
+/// frames varies).
 fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
     match decode::<RunSummary>(bytes) {
         Ok(mut s) => {
-            if let Some(r) = &mut s.metrics.report {
-                blank_wall_clock(r);
-            }
+            s.metrics.report = None;
             s.wall_time_s = 0.0;
             s.processes = 0;
             encode(&s)
@@ -246,15 +254,10 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
                 }
             }
         }
-        for ((r, tick), c) in cmds.range((id, 0)..=(id, u64::MAX)) {
-            report.missing += 1;
-            report.differ(Difference {
-                tick: *tick,
-                role: format!("agent {r}"),
-                topic: keys.cmd(*r),
-                recorded: String::from_utf8_lossy(c).into(),
-                replayed: "(no command)".into(),
-            });
+        let left = cmds.range((id, 0)..=(id, u64::MAX)).map(|(k, c)| (k, c, keys.cmd(id), "(no command)"));
+        let left_st = statuses.range((id, 0)..=(id, u64::MAX)).map(|(k, c)| (k, c, keys.status(id), "(no status)"));
+        for ((_, tick), recorded, topic, replayed) in left.chain(left_st) {
+            report.not_replayed(*tick, &role, &topic, recorded, replayed);
         }
     }
     if opts.robot.is_some() {
@@ -297,16 +300,19 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
         report.compare(f.seq, role, &keys.tick(), acks.remove(&ack.seq), &encode(ack));
     }
     // What the coordinator published and the replay did not.
-    let left = tasks.len() + acks.len() + densities.len() + usize::from(summary.is_some());
-    report.missing += left as u64;
-    if let Some((tick, a)) = acks.iter().next() {
-        report.differ(Difference {
-            tick: *tick,
-            role: role.into(),
-            topic: keys.tick(),
-            recorded: String::from_utf8_lossy(a).into(),
-            replayed: "(no acknowledgement)".into(),
-        });
+    let stamp = |b: &[u8]| serde_json::from_slice::<serde_json::Value>(b).ok().and_then(|v| v["seq"].as_u64());
+    for (tick, a) in &acks {
+        report.not_replayed(*tick, role, &keys.tick(), a, "(no acknowledgement)");
+    }
+    for (tick, d) in &densities {
+        report.not_replayed(*tick, role, &keys.density(), d, "(no density)");
+    }
+    for t in &tasks {
+        report.not_replayed(stamp(t).unwrap_or(0), role, &keys.task(), t, "(no task)");
+    }
+    if let Some(s) = &summary {
+        let tick = serde_json::from_slice::<serde_json::Value>(s).ok().and_then(|v| v["ticks"].as_u64());
+        report.not_replayed(tick.unwrap_or(0), role, &keys.summary(), s, "(no summary)");
     }
     Ok(report)
 }

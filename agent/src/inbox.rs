@@ -22,6 +22,8 @@ pub struct Inbox {
     tasks: BTreeMap<u64, Task>,
     densities: BTreeMap<u64, Density>,
     pending: Option<WorldFrame>,
+    /// The tick of the last frame answered.
+    answered: Option<u64>,
 }
 
 /// One frame's inputs, ready to be answered.
@@ -33,13 +35,15 @@ pub struct Ready<'a> {
 
 impl Inbox {
     pub fn new(clock: Clock) -> Self {
-        Self { clock, tasks: BTreeMap::new(), densities: BTreeMap::new(), pending: None }
+        Self { clock, tasks: BTreeMap::new(), densities: BTreeMap::new(), pending: None, answered: None }
     }
 
     /// A frame; an older one still waiting is dropped (it can no longer be answered in
-    /// time), a frame older than the one waiting is ignored.
+    /// time). A frame no newer than the one waiting or the last one answered is ignored:
+    /// a tick is answered once.
     pub fn frame(&mut self, f: WorldFrame) {
-        if self.pending.as_ref().is_none_or(|p| f.seq > p.seq) {
+        let newer = |seq: u64| f.seq > seq;
+        if self.pending.as_ref().is_none_or(|p| newer(p.seq)) && self.answered.is_none_or(newer) {
             self.pending = Some(f);
         }
     }
@@ -76,6 +80,7 @@ impl Inbox {
             None
         };
         let frame = self.pending.take()?;
+        self.answered = Some(frame.seq);
         Some(Ready { frame, task, density })
     }
 
@@ -178,6 +183,10 @@ mod tests {
         i.frame(frame(10, 3));
         i.frame(frame(11, 1));
         assert_eq!(i.take().unwrap().frame.seq, 11);
+        // A frame of a tick already answered (a duplicate, a stray) is not answered again.
+        i.frame(frame(11, 1));
+        i.frame(frame(7, 1));
+        assert!(i.take().is_none());
     }
 
     #[test]

@@ -145,7 +145,7 @@ impl Agent {
                         self.stopwatch,
                     ) {
                         Ok(s) => self.solo = Some(s),
-                        Err(e) => detail = Some(e),
+                        Err(e) => detail = Some(truncated(&e, protocol::MAX_REASON_BYTES)),
                     }
                 }
                 match self.solo.as_mut() {
@@ -153,7 +153,7 @@ impl Agent {
                         let out = s.step(frame, *target);
                         phase = Some(out.phase);
                         if !s.detail.is_empty() {
-                            detail = Some(s.detail.clone());
+                            detail = Some(truncated(&s.detail, protocol::MAX_REASON_BYTES));
                         }
                         // A failure carries its reason, so the coordinator reports it in
                         // step with the frame.

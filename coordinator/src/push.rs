@@ -30,8 +30,10 @@ impl Coordinator {
             self.reached[0] = Some(frame.time_s);
         }
         let reason = if failed {
-            let why = me.and_then(|r| r.failure.as_deref()).unwrap_or("without a reason");
-            format!("the pushing behaviour failed: {why}")
+            match me.and_then(|r| r.failure.as_deref()) {
+                Some(why) => format!("the pushing behaviour failed: {why}"),
+                None => "the pushing behaviour failed".to_string(),
+            }
         } else if done && !within {
             format!(
                 "plan executed, but the object ended {pos_err:.3} m and {rot_err:.3} rad from the target \

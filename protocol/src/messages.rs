@@ -395,7 +395,8 @@ pub struct PushReport {
     pub replans: u32,
     /// Wall time spent planning, s.
     pub planning_time_s: f64,
-    /// MPC steps, solver failures, and solve times (clarabel's own timer), ms.
+    /// MPC steps, solver failures, and solve times (timed around clarabel's solve by the
+    /// shell's stopwatch; 0 when it is off), ms.
     pub mpc_steps: u64,
     pub mpc_failures: u64,
     pub mpc_solve_median_ms: f64,

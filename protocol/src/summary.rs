@@ -104,6 +104,16 @@ impl Metrics {
     }
 }
 
+impl crate::PushReport {
+    /// Sets the figures named in [`WALL_CLOCK_METRICS`] to 0 (to compare two runs).
+    pub fn blank_wall_clock(&mut self) {
+        self.planning_time_s = 0.0;
+        self.mpc_solve_median_ms = 0.0;
+        self.mpc_solve_p99_ms = 0.0;
+        self.mpc_solve_max_ms = 0.0;
+    }
+}
+
 /// The run metrics that are wall-clock figures (they differ between two runs of the same
 /// scenario and seed); every other metric is a function of scenario and seed.
 pub const WALL_CLOCK_METRICS: [&str; 4] =

@@ -89,6 +89,12 @@ impl Lockstep {
         self.coordinator_done
     }
 
+    /// Whether tick k may be stepped now without waiting: every live robot answered and
+    /// the coordinator acknowledged (no timeout is counted).
+    pub fn ready(&self) -> bool {
+        self.coordinator_done && self.live.iter().all(|r| self.answered.contains(r))
+    }
+
     pub fn gate(&mut self, now: f64) -> Gate {
         let all = self.live.iter().all(|r| self.answered.contains(r));
         if all && self.coordinator_done {

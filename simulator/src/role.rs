@@ -11,8 +11,13 @@
 //! 1. [`Simulator::frame`] gives frame k (stamped, relays filled) and opens tick k;
 //! 2. commands, acknowledgements and liveliness go in through the `on_*` methods;
 //! 3. lockstep: when [`Simulator::gate`] says [`Gate::Step`], or real time: when the
-//!    tick's wall time has come, [`Simulator::apply`] sets every robot's wheels and
-//!    [`Simulator::step`] advances the plant to k + 1.
+//!    tick's wall time has come, [`Simulator::apply`] sets every robot's wheels;
+//! 4. unless the coordinator's summary has come ([`Simulator::summary`]), which ends the
+//!    run at frame k, [`Simulator::step`] advances the plant to k + 1.
+//!
+//! A summary, a command or an acknowledgement acts only once it decodes and validates; a
+//! command that names another robot than its key, or no robot of the scenario, is
+//! rejected and counted like a payload that does not decode.
 
 use crate::lockstep::{Gate, Lockstep, Watchdog};
 use crate::{Mocap, Plant};
@@ -96,10 +101,12 @@ impl Simulator {
         self.cmds[r] = Some([c.left_rad_s, c.right_rad_s]);
         self.beacons[r] = c.beacon;
         self.phases[r] = (c.phase, c.failure);
-        self.clock == Clock::Lockstep && matches!(self.lockstep.gate(now), Gate::Step { .. })
+        self.clock == Clock::Lockstep && self.lockstep.ready()
     }
 
     /// The coordinator's acknowledgement: tick `seq` may run under its task version.
+    /// Returns whether a shell should look again (always, once it decodes: an
+    /// acknowledgement also completes the start-up).
     pub fn on_ack(&mut self, key: &str, bytes: &[u8]) -> bool {
         let Some(a) = self.rejects.decode::<TickAck>(key, bytes) else { return false };
         self.acked = true;

@@ -18,7 +18,7 @@ const PUSH_COLUMNS: [&str; 7] = [
 ];
 
 /// Wall-clock figures of a pushing run, in timing.csv.
-const PUSH_TIMING_COLUMNS: [&str; 3] = ["planning_time_s", "mpc_solve_median_ms", "mpc_solve_p99_ms"];
+const PUSH_TIMING_COLUMNS: [&str; 4] = protocol::WALL_CLOCK_METRICS;
 
 const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
 

@@ -27,8 +27,7 @@ fn mean_sd_max(v: &[f64]) -> [f64; 3] {
 }
 
 /// Table 2.1 of our runs beside the thesis's: final position and orientation errors
-/// (avg, σ, max) per scenario, over the runs that executed their plan (for summaries
-/// without `plan_executed`, told by their reason).
+/// (avg, σ, max) per scenario, over the runs that executed their plan (`plan_executed`).
 pub fn table_2_1(rows: &[Row]) -> Option<String> {
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
@@ -50,13 +49,7 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         let ok = mine.iter().filter(|o| o.summary.success).count();
         // Errors over the runs that executed their plan (as the thesis's table counts the
         // tests that ran); runs whose behaviour failed are counted in `success` only.
-        let executed: Vec<&&RunOutcome> = mine
-            .iter()
-            .filter(|o| match metric(o, "plan_executed") {
-                Some(v) => v == 1.0,
-                None => o.summary.reason.starts_with("plan executed") || o.summary.success,
-            })
-            .collect();
+        let executed: Vec<&&RunOutcome> = mine.iter().filter(|o| o.summary.metrics.plan_executed == Some(1)).collect();
         let p: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_position_error_m")).collect();
         let q: Vec<f64> = executed.iter().filter_map(|o| metric(o, "final_orientation_error_rad")).collect();
         all_p.extend(&p);
@@ -111,7 +104,7 @@ fn time_table(rows: &[Row]) -> String {
         }
     }
     let mut t = String::from(
-        "| scenario | runs | success | median time to all targets [s] | median δ [s] |\n|---|---|---|---|---|\n",
+        "| scenario | runs | success | median time to all targets, successful runs [s] | median δ, successful runs [s] |\n|---|---|---|---|---|\n",
     );
     for n in names {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.scenario == n).collect();
@@ -141,7 +134,7 @@ pub fn size_table(rows: &[Row]) -> Option<String> {
     if sizes.len() < 2 {
         return None;
     }
-    let mut t = String::from("| robots | runs | success | median time to all targets [s] |\n|---|---|---|---|\n");
+    let mut t = String::from("| robots | runs | success | median time to all targets, a failed run counted as slowest [s] |\n|---|---|---|---|\n");
     for n in sizes {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.robots == n).collect();
         let mut times: Vec<f64> = mine

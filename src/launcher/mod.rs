@@ -146,7 +146,9 @@ fn harness(sc: &protocol::Scenario, keys: &Keys, mut recorder: Recorder) -> Resu
     let t0 = Instant::now();
     let result = crate::harness::Harness::new(sc, keys.clone())
         .run(&mut |k, b| recorder.record(k, b).map_err(|e| format!("recording: {e}")));
-    Ok(Ran { recorder, failure: result.err(), wall_s: t0.elapsed().as_secs_f64(), processes: 1 })
+    // As over Zenoh: from the first frame to the summary (the simulator's own figure).
+    let wall_s = result.as_ref().map_or_else(|_| t0.elapsed().as_secs_f64(), |s| s.wall_s);
+    Ok(Ran { recorder, failure: result.err(), wall_s, processes: 1 })
 }
 
 /// The demo scenario, embedded so `pushswarm demo` needs no files.

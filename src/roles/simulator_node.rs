@@ -1,8 +1,12 @@
 //! The `simulator` role's Zenoh shell: subscribes, feeds [`simulator::Simulator`],
-//! publishes its frames and its end-of-run report. Every rule lives in the core.
+//! publishes its frames and its end-of-run report. The run's rules live in the core; the
+//! shell keeps the pacing (the lockstep's wait, the real-time tick) and the bound on a
+//! run without a summary.
 //!
 //! Commands are taken in the subscribers' callbacks; the main loop is woken once per
-//! tick, when the lockstep gate opens, not once per message.
+//! tick, when the lockstep gate opens, not once per message. The plant steps under the
+//! shared lock (0.3 ms for 20 robots): callbacks wait that long at most, which no
+//! transport notices (what closed sessions was a callback blocked for seconds).
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
