@@ -108,6 +108,7 @@ pub fn coverage_step_us(n: usize, repeats: usize) -> f64 {
 pub async fn lockstep(
     scenario: &Path,
     in_process: bool,
+    transport: crate::Transport,
     repeats: usize,
     exe: Option<PathBuf>,
     tmp: &Path,
@@ -115,7 +116,7 @@ pub async fn lockstep(
     let mut rows = Vec::new();
     for i in 0..repeats {
         let out = tmp.join(format!(
-            "{}-{}-{i}",
+            "{}-{transport:?}-{}-{i}",
             if in_process { "inproc" } else { "multiproc" },
             scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("run")
         ));
@@ -123,6 +124,7 @@ pub async fn lockstep(
             scenario: scenario.to_path_buf(),
             out: Some(out),
             in_process,
+            transport,
             exe: exe.clone(),
             ..Default::default()
         })
@@ -164,16 +166,21 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
     let tmp = std::env::temp_dir().join(format!("pushswarm-bench-{}", std::process::id()));
     let goto20 = scenarios.join("goto-20.toml");
     let repeats = if quick { 1 } else { 3 };
-    for in_process in [true, false] {
-        let [tps, rtf, rtt, p99] = lockstep(&goto20, in_process, repeats, None, &tmp).await?;
-        let how =
-            if in_process { "in-process (1 OS process, 23 Zenoh sessions)" } else { "multi-process (23 OS processes)" };
+    use crate::Transport;
+    let layouts = [
+        (true, Transport::None, "no transport (the harness: 1 thread)"),
+        (true, Transport::Zenoh, "in-process (1 OS process, 23 Zenoh sessions)"),
+        (false, Transport::Zenoh, "multi-process (23 OS processes)"),
+    ];
+    for (in_process, transport, how) in layouts {
+        let [tps, rtf, rtt, p99] = lockstep(&goto20, in_process, transport, repeats, None, &tmp).await?;
         out += &format!("| goto-20 lockstep, {how}: ticks/s | {tps:.0} |\n");
         out += &format!("| goto-20 lockstep, {how}: real-time factor | {rtf:.1}x |\n");
         out += &format!("| goto-20 lockstep, {how}: frame → all 20 commands | {rtt:.2} ms (p99 {p99:.2} ms) |\n");
         eprintln!("{how}: {tps:.0} ticks/s, {rtf:.1}x, rtt {rtt:.2} ms");
     }
-    let [_, _, rtt1, p991] = lockstep(&scenarios.join("goto-1.toml"), false, repeats, None, &tmp).await?;
+    let [_, _, rtt1, p991] =
+        lockstep(&scenarios.join("goto-1.toml"), false, Transport::Zenoh, repeats, None, &tmp).await?;
     out += &format!("| goto-1 lockstep, multi-process: frame → command round trip (sim → router → agent → router → sim) | {rtt1:.2} ms (p99 {p991:.2} ms) |\n");
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)

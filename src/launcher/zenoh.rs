@@ -89,9 +89,13 @@ pub(super) async fn run(
     let roles = 2 + n;
     loop {
         let wait = match (summary_at, all_ended_at) {
-            // After the summary, give the simulator a moment for its report (its timing and
-            // the true final poses; 3 s was once too short under a loaded campaign).
-            (Some(t), _) => tokio::time::Instant::from(t + Duration::from_secs(10)),
+            // After the summary, wait for the simulator's report (its timing and the true
+            // final poses): it follows at once, but a loaded machine (a test suite, a
+            // campaign) can hold it for seconds; once every role has ended, briefly.
+            (Some(t), None) => tokio::time::Instant::from(t + Duration::from_secs(30)),
+            (Some(t), Some(e)) => {
+                tokio::time::Instant::from((t + Duration::from_secs(30)).min(e + Duration::from_secs(2)))
+            }
             // Every role has ended: the summary they published may still be in flight
             // (under load it can arrive after the roles' ends).
             (None, Some(t)) => tokio::time::Instant::from(t + Duration::from_secs(5)),
@@ -143,7 +147,7 @@ pub(super) async fn run(
                         break;
                     }
                 }
-                if ended == roles && summary_at.is_none() {
+                if ended == roles {
                     all_ended_at = Some(Instant::now());
                 }
             }

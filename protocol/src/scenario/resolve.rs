@@ -22,6 +22,15 @@ fn positive(cx: &Ctx, span: &Range<usize>, field: &str, v: f64) -> Result<()> {
     }
 }
 
+/// `v` finite and within [lo, hi].
+fn within(cx: &Ctx, span: &Range<usize>, field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        cx.err(Some(span.clone()), field, format!("must be between {lo} and {hi}, got {v}"))
+    }
+}
+
 fn non_negative(cx: &Ctx, span: &Range<usize>, field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
@@ -96,13 +105,18 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
     })
 }
 
-/// `[time]`: positive, and a tick a whole number of physics steps.
+/// `[time]`: every duration positive and below its bound ([`TimeSpec`]'s docs), and a
+/// tick a whole number (one or more) of physics steps.
 fn time(cx: &Ctx, t: Option<Spanned<TimeSpec>>) -> Result<TimeSpec> {
     let (ts, time) = split(t);
     positive(cx, &ts, "time.tick_s", time.tick_s)?;
     positive(cx, &ts, "time.limit_s", time.limit_s)?;
     positive(cx, &ts, "time.lockstep_timeout_s", time.lockstep_timeout_s)?;
     positive(cx, &ts, "time.watchdog_s", time.watchdog_s)?;
+    within(cx, &ts, "time.tick_s", time.tick_s, 0.001, MAX_TICK_S)?;
+    within(cx, &ts, "time.limit_s", time.limit_s, 0.0, MAX_LIMIT_S)?;
+    within(cx, &ts, "time.lockstep_timeout_s", time.lockstep_timeout_s, 0.0, MAX_WAIT_S)?;
+    within(cx, &ts, "time.watchdog_s", time.watchdog_s, 0.0, MAX_WAIT_S)?;
     if !(0.001..=0.005).contains(&time.physics_dt_s) {
         return cx.err(
             Some(ts),
@@ -111,7 +125,7 @@ fn time(cx: &Ctx, t: Option<Spanned<TimeSpec>>) -> Result<TimeSpec> {
         );
     }
     let ratio = time.tick_s / time.physics_dt_s;
-    if (ratio - ratio.round()).abs() > 1e-6 {
+    if ratio.round() < 1.0 || (ratio - ratio.round()).abs() > 1e-6 {
         return cx.err(
             Some(ts),
             "time.tick_s",
@@ -263,8 +277,18 @@ fn robots(
         let sw = sw.into_inner();
         let spacing = sw.min_spacing_m.unwrap_or(2.5 * model.body_radius);
         let [x0, x1, y0, y1] = sw.region;
-        if !(x0 < x1 && y0 < y1) {
-            return cx.err(Some(sp), "swarm.region", "must be [x_min, x_max, y_min, y_max] with min < max");
+        if !(x0 < x1 && y0 < y1) || sw.region.iter().any(|v| !v.is_finite()) {
+            return cx.err(
+                Some(sp),
+                "swarm.region",
+                "must be [x_min, x_max, y_min, y_max] of finite numbers with min < max",
+            );
+        }
+        if sw.count > MAX_ROBOTS {
+            return cx.err(Some(sp), "swarm.count", format!("at most {MAX_ROBOTS} robots, got {}", sw.count));
+        }
+        if let Some(s) = sw.min_spacing_m {
+            within(cx, &sp, "swarm.min_spacing_m", s, 0.0, MAX_COORD_M)?;
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut placed = 0;

@@ -8,19 +8,35 @@ use mechanics::P2;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+/// The longest control tick, s.
+pub const MAX_TICK_S: f64 = 1.0;
+/// The longest simulated run, s (a day).
+pub const MAX_LIMIT_S: f64 = 86_400.0;
+/// The longest wall-clock wait (lockstep timeout, watchdog), s.
+pub const MAX_WAIT_S: f64 = 3_600.0;
+/// The most ticks a run can have: [`MAX_LIMIT_S`] at the shortest tick (1 ms).
+pub const MAX_TICKS: u64 = 86_400_000;
+/// The most robots in a scenario (the plant steps 1000 robots in about 10 ms).
+pub const MAX_ROBOTS: u32 = 1_000;
+/// The largest coordinate or size anywhere in a scenario, m.
+pub const MAX_COORD_M: f64 = 1_000.0;
+
 /// Simulation and control timing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimeSpec {
-    /// Control tick: one world frame and one command per robot per tick, s.
+    /// Control tick: one world frame and one command per robot per tick, s; a whole
+    /// number (one or more) of physics steps, at most [`MAX_TICK_S`].
     pub tick_s: f64,
     /// Physics substep inside a tick, s (1–5 ms).
     pub physics_dt_s: f64,
-    /// The run fails when the task is not done by this simulated time, s.
+    /// The run fails when the task is not done by this simulated time, s (at most
+    /// [`MAX_LIMIT_S`]).
     pub limit_s: f64,
-    /// Lockstep: wall-clock time to wait for a missing agent before stepping without it, s.
+    /// Lockstep: wall-clock time to wait for a missing agent before stepping without it,
+    /// s (at most [`MAX_WAIT_S`]).
     pub lockstep_timeout_s: f64,
-    /// A robot with no command fresher than this holds still, s.
+    /// A robot with no command fresher than this holds still, s (at most [`MAX_WAIT_S`]).
     pub watchdog_s: f64,
 }
 
