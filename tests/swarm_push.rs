@@ -45,6 +45,9 @@ async fn twenty_robots_go_round_the_object_and_push_it() {
     let (_tmp, o) = first_target("ch4-octagon-20.toml", "coordinator").await;
     assert!(o.summary.success, "{:?}", o.summary);
     let statuses = topic(&o, "/status");
-    let round = statuses.iter().filter(|s| String::from_utf8_lossy(s).contains("\"going_round\"")).count();
+    let round = statuses
+        .iter()
+        .filter(|s| protocol::decode::<protocol::AgentStatus>(s).unwrap().state == protocol::AgentState::GoingRound)
+        .count();
     assert!(round > 0, "robots started in front of the object go round it");
 }
