@@ -24,6 +24,9 @@ pub type Sink<'a> = dyn FnMut(&str, &[u8]) -> Result<(), String> + 'a;
 
 struct AgentCore {
     id: u32,
+    /// Its command and status keys (built once, not per tick).
+    cmd_key: String,
+    status_key: String,
     agent: Agent,
     inbox: Inbox,
     rejects: RejectCounter,
@@ -44,6 +47,8 @@ impl Harness {
         let agents = (0..sc.robots.len() as u32)
             .map(|id| AgentCore {
                 id,
+                cmd_key: keys.cmd(id),
+                status_key: keys.status(id),
                 agent: {
                     let mut a = Agent::new(id, sc);
                     a.time_with(crate::wall_clock);
@@ -137,14 +142,13 @@ impl Harness {
                 let rejected = a.rejects.count();
                 let Some(r) = a.inbox.take() else { continue };
                 let answer = a.agent.answer(&r.frame, r.task, r.density, rejected);
-                let (cmd_key, status_key) = (k.cmd(a.id), k.status(a.id));
                 let cmd = encode(&answer.cmd);
-                sink(&cmd_key, &cmd)?;
-                self.sim.on_command(&cmd_key, &cmd, now());
+                sink(&a.cmd_key, &cmd)?;
+                self.sim.on_command(&a.cmd_key, &cmd, now());
                 if let Some(st) = &answer.status {
                     let bytes = encode(st);
-                    sink(&status_key, &bytes)?;
-                    if let Some(st) = self.coordinator_rejects.decode::<AgentStatus>(&status_key, &bytes) {
+                    sink(&a.status_key, &bytes)?;
+                    if let Some(st) = self.coordinator_rejects.decode::<AgentStatus>(&a.status_key, &bytes) {
                         self.coordinator.on_status(&st);
                     }
                 }

@@ -72,7 +72,7 @@ fn schema(kind: Kind) -> Option<(String, Vec<u8>)> {
         Kind::Status => "AgentStatus",
         Kind::Other => return None,
     };
-    let (_, s) = protocol::schemas::messages().into_iter().find(|(n, _)| *n == short)?;
+    let s = protocol::schemas::message(short)?;
     Some((protocol::schemas::name(short), serde_json::to_vec(&s).ok()?))
 }
 

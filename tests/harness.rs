@@ -15,23 +15,13 @@ async fn same_frames_in_every_layout(path: &Path, dir: &Path) -> pushswarm::RunO
     let m = run_in(path, &dir.join("multi"), Layout::MultiProcess).await;
     assert!(h.summary.success, "{:?}", h.summary);
     assert_eq!((h.summary.processes, m.summary.processes), (1, 3 + h.summary.robots));
-    let (fh, fz, fm) = (topic(&h, "/frame"), topic(&z, "/frame"), topic(&m, "/frame"));
+    let fh = topic(&h, "/frame");
     assert_eq!(fh.len() as u64, h.summary.ticks + 1, "one frame per tick, 0..=ticks");
-    let first_diff = |a: &[Vec<u8>], b: &[Vec<u8>]| a.iter().zip(b).position(|(x, y)| x != y);
-    assert!(
-        fh == fz,
-        "harness and in-process Zenoh differ: lengths {} / {}, first at {:?}",
-        fh.len(),
-        fz.len(),
-        first_diff(&fh, &fz)
-    );
-    assert!(
-        fh == fm,
-        "harness and multi-process differ: lengths {} / {}, first at {:?}",
-        fh.len(),
-        fm.len(),
-        first_diff(&fh, &fm)
-    );
+    for (o, layout) in [(&z, "in-process Zenoh"), (&m, "multi-process")] {
+        let fo = topic(o, "/frame");
+        let first = fh.iter().zip(&fo).position(|(x, y)| x != y);
+        assert!(fh == fo, "harness and {layout} differ: lengths {} / {}, first at {first:?}", fh.len(), fo.len());
+    }
     // The same run ends the same way, and every output is there.
     for o in [&z, &m] {
         assert_eq!(

@@ -18,10 +18,6 @@ impl Stopwatch {
         Self { clock }
     }
 
-    pub fn is_on(&self) -> bool {
-        self.clock.is_some()
-    }
-
     /// Runs `f`; returns its result and how long it took, s (0 when off).
     pub fn time<R>(&self, f: impl FnOnce() -> R) -> (R, f64) {
         match self.clock {

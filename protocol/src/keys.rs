@@ -18,6 +18,10 @@ impl Keys {
     pub fn root(&self) -> &str {
         &self.root
     }
+    /// The run's name, as given to [`Keys::new`].
+    pub fn run(&self) -> &str {
+        &self.root["pushswarm/".len()..]
+    }
     /// Every key of the run.
     pub fn all(&self) -> String {
         format!("{}/**", self.root)
@@ -86,6 +90,7 @@ mod tests {
     fn keys_and_parsing() {
         let k = Keys::new("r1").unwrap();
         assert_eq!(k.cmd(3), "pushswarm/r1/robot/3/cmd");
+        assert_eq!(k.run(), "r1");
         assert_eq!(k.parse_robot(&k.cmd(12)), Some((12, "cmd")));
         assert_eq!(k.parse_alive(&k.alive("agent", "7")), Some(("agent", "7")));
         assert_eq!(k.parse_robot("pushswarm/other/robot/1/cmd"), None);

@@ -10,19 +10,29 @@ pub fn name(short: &str) -> String {
     format!("pushswarm.{short}")
 }
 
+/// The short names of every message type on the bus.
+pub const MESSAGES: [&str; 9] =
+    ["WorldFrame", "WheelCommand", "Task", "TickAck", "Density", "Targets", "AgentStatus", "RunSummary", "SimStats"];
+
+/// The schema of the message type named `short` (one of [`MESSAGES`]).
+pub fn message(short: &str) -> Option<Schema> {
+    Some(match short {
+        "WorldFrame" => schema_for!(WorldFrame),
+        "WheelCommand" => schema_for!(WheelCommand),
+        "Task" => schema_for!(Task),
+        "TickAck" => schema_for!(TickAck),
+        "Density" => schema_for!(Density),
+        "Targets" => schema_for!(Targets),
+        "AgentStatus" => schema_for!(AgentStatus),
+        "RunSummary" => schema_for!(RunSummary),
+        "SimStats" => schema_for!(SimStats),
+        _ => return None,
+    })
+}
+
 /// Every message type on the bus, by short name.
 pub fn messages() -> Vec<(&'static str, Schema)> {
-    vec![
-        ("WorldFrame", schema_for!(WorldFrame)),
-        ("WheelCommand", schema_for!(WheelCommand)),
-        ("Task", schema_for!(Task)),
-        ("TickAck", schema_for!(TickAck)),
-        ("Density", schema_for!(Density)),
-        ("Targets", schema_for!(Targets)),
-        ("AgentStatus", schema_for!(AgentStatus)),
-        ("RunSummary", schema_for!(RunSummary)),
-        ("SimStats", schema_for!(SimStats)),
-    ]
+    MESSAGES.iter().filter_map(|n| Some((*n, message(n)?))).collect()
 }
 
 /// Every schema: the messages, the resolved scenario (what the coordinator serves) and

@@ -96,8 +96,7 @@ impl Lockstep {
     }
 
     pub fn gate(&mut self, now: f64) -> Gate {
-        let all = self.live.iter().all(|r| self.answered.contains(r));
-        if all && self.coordinator_done {
+        if self.ready() {
             return Gate::Step { missing: Vec::new() };
         }
         if now - self.started_at >= self.timeout_s {

@@ -227,14 +227,6 @@ impl Simulator {
         self.plant.tick()
     }
 
-    pub fn time_s(&self) -> f64 {
-        self.plant.time_s()
-    }
-
-    pub fn plant(&self) -> &Plant {
-        &self.plant
-    }
-
     /// The end-of-run report. Timing figures are the shell's: `wall_s` of the run,
     /// round trips and plant steps, ms (sorted in place for their median).
     pub fn stats(&self, wall_s: f64, round_trips_ms: &mut [f64], steps_ms: &mut [f64]) -> SimStats {

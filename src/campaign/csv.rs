@@ -17,9 +17,6 @@ const PUSH_COLUMNS: [&str; 7] = [
     "replans",
 ];
 
-/// Wall-clock figures of a pushing run, in timing.csv.
-const PUSH_TIMING_COLUMNS: [&str; 4] = protocol::WALL_CLOCK_METRICS;
-
 const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -80,14 +77,14 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
 /// timing.csv: the wall-clock figures, one row per run that ended.
 pub(super) fn timing(path: &Path, rows: &[Row]) -> Result<(), String> {
     let mut s = String::from("scenario,seed,processes,wall_time_s");
-    for k in PUSH_TIMING_COLUMNS {
+    for k in protocol::WALL_CLOCK_METRICS {
         let _ = write!(s, ",{k}");
     }
     s.push('\n');
     for r in rows {
         if let Ok(o) = &r.outcome {
             let _ = write!(s, "{},{},{},{:.3}", r.scenario, r.seed, o.summary.processes, o.summary.wall_time_s);
-            for k in PUSH_TIMING_COLUMNS {
+            for k in protocol::WALL_CLOCK_METRICS {
                 let _ = write!(s, ",{}", opt(metric(o, k), 5));
             }
             s.push('\n');

@@ -39,7 +39,7 @@ pub(super) async fn run(
     scenario_copy: &Path,
     mut recorder: Recorder,
 ) -> Result<Ran, LaunchError> {
-    let run = keys.root().strip_prefix("pushswarm/").unwrap_or(keys.root()).to_string();
+    let run = keys.run();
     let endpoint = match &opts.listen {
         Some(e) => e.clone(),
         None => free_loopback_endpoint()?,
@@ -65,7 +65,7 @@ pub(super) async fn run(
             Some(e) => e.clone(),
             None => std::env::current_exe().map_err(other("cannot find the pushswarm executable"))?,
         };
-        spawn_processes(&exe, &run, &endpoint, opts, sc, scenario_copy, &tx)?;
+        spawn_processes(&exe, run, &endpoint, opts, sc, scenario_copy, &tx)?;
     }
     drop(tx);
 
