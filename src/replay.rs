@@ -176,6 +176,11 @@ fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
     }
 }
 
+/// A message's top-level integer field `name` (its tick, whatever its type).
+fn field_u64(bytes: &[u8], name: &str) -> Option<u64> {
+    serde_json::from_slice::<serde_json::Value>(bytes).ok().and_then(|v| v[name].as_u64())
+}
+
 /// Replays the recording at `path`.
 pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String> {
     let (recorded_sc, keys, msgs) = read(path)?;
@@ -202,7 +207,7 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
     let mut tasks: VecDeque<Vec<u8>> = VecDeque::new();
     let mut summary: Option<Vec<u8>> = None;
     for m in &msgs {
-        let seq = || serde_json::from_slice::<serde_json::Value>(&m.data).ok().and_then(|v| v["seq"].as_u64());
+        let seq = || field_u64(&m.data, "seq");
         if let Some((id, leaf)) = keys.parse_robot(&m.topic) {
             if let Some(s) = seq() {
                 match leaf {
@@ -300,7 +305,6 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
         report.compare(f.seq, role, &keys.tick(), acks.remove(&ack.seq), &encode(ack));
     }
     // What the coordinator published and the replay did not.
-    let stamp = |b: &[u8]| serde_json::from_slice::<serde_json::Value>(b).ok().and_then(|v| v["seq"].as_u64());
     for (tick, a) in &acks {
         report.not_replayed(*tick, role, &keys.tick(), a, "(no acknowledgement)");
     }
@@ -308,10 +312,10 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
         report.not_replayed(*tick, role, &keys.density(), d, "(no density)");
     }
     for t in &tasks {
-        report.not_replayed(stamp(t).unwrap_or(0), role, &keys.task(), t, "(no task)");
+        report.not_replayed(field_u64(t, "seq").unwrap_or(0), role, &keys.task(), t, "(no task)");
     }
     if let Some(s) = &summary {
-        let tick = serde_json::from_slice::<serde_json::Value>(s).ok().and_then(|v| v["ticks"].as_u64());
+        let tick = field_u64(s, "ticks");
         report.not_replayed(tick.unwrap_or(0), role, &keys.summary(), s, "(no summary)");
     }
     Ok(report)
