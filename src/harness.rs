@@ -9,12 +9,17 @@
 //! coordinator's summary, task, density of k + 1 and acknowledgement; every agent's
 //! command and status for frame k; the simulator's step. The harness reads the wall
 //! clock only for the timing figures of `sim_stats`.
+//!
+//! The scenario's crash schedule (`[faults]`) is played as over Zenoh: an agent that
+//! meets its crash in a frame is dropped (its liveliness "token" goes, for the simulator
+//! and the coordinator); at its restart tick a fresh agent core takes over, with the
+//! task state the coordinator's `state` queryable would serve.
 
-use agent::inbox::Inbox;
+use agent::inbox::{Arrival, Inbox};
 use agent::Agent;
 use coordinator::Coordinator;
 use protocol::keys::Keys;
-use protocol::{encode, AgentStatus, Clock, Density, RejectCounter, Scenario, SimStats, Task, WorldFrame};
+use protocol::{encode, Clock, Density, RejectCounter, Scenario, SimStats, Task, TaskState, WorldFrame};
 use simulator::lockstep::Gate;
 use simulator::Simulator;
 use std::time::Instant;
@@ -23,64 +28,106 @@ use std::time::Instant;
 pub type Sink<'a> = dyn FnMut(&str, &[u8]) -> Result<(), String> + 'a;
 
 struct AgentCore {
-    id: u32,
-    /// Its command and status keys (built once, not per tick).
-    cmd_key: String,
-    status_key: String,
     agent: Agent,
     inbox: Inbox,
     rejects: RejectCounter,
 }
 
+impl AgentCore {
+    fn new(id: u32, sc: &Scenario) -> Self {
+        let mut agent = Agent::new(id, sc);
+        agent.time_with(crate::wall_clock);
+        Self { agent, inbox: Inbox::for_robot(Clock::Lockstep, id, sc), rejects: RejectCounter::default() }
+    }
+}
+
+/// One robot's agent (none while it is down) and its keys (built once, not per tick).
+struct Slot {
+    id: u32,
+    cmd_key: String,
+    status_key: String,
+    core: Option<AgentCore>,
+}
+
 /// One run's cores and their wiring.
 pub struct Harness {
+    sc: Scenario,
     keys: Keys,
     sim: Simulator,
     coordinator: Coordinator,
-    coordinator_rejects: RejectCounter,
-    agents: Vec<AgentCore>,
+    agents: Vec<Slot>,
     max_ticks: u64,
+    /// The newest acknowledged tick and density (the coordinator's task state).
+    last_ack: u64,
+    last_density: Option<Density>,
 }
 
 impl Harness {
     pub fn new(sc: &Scenario, keys: Keys) -> Self {
         let agents = (0..sc.robots.len() as u32)
-            .map(|id| AgentCore {
+            .map(|id| Slot {
                 id,
                 cmd_key: keys.cmd(id),
                 status_key: keys.status(id),
-                agent: {
-                    let mut a = Agent::new(id, sc);
-                    a.time_with(crate::wall_clock);
-                    a
-                },
-                inbox: Inbox::new(Clock::Lockstep),
-                rejects: RejectCounter::default(),
+                core: Some(AgentCore::new(id, sc)),
             })
             .collect();
         Self {
             sim: Simulator::new(sc, keys.clone(), Clock::Lockstep),
+            coordinator: Coordinator::new(sc.clone()).with_run(keys.run()),
+            sc: sc.clone(),
             keys,
-            coordinator: Coordinator::new(sc.clone()),
-            coordinator_rejects: RejectCounter::default(),
             agents,
             max_ticks: sc.time.max_ticks() + 100,
+            last_ack: 0,
+            last_density: None,
         }
     }
 
     fn tasks(&mut self, key: &str, bytes: &[u8]) {
-        for a in &mut self.agents {
-            if let Some(t) = a.rejects.decode::<Task>(key, bytes) {
-                a.inbox.task(t);
+        for c in self.agents.iter_mut().filter_map(|a| a.core.as_mut()) {
+            if let Some(t) = c.rejects.decode::<Task>(key, bytes) {
+                if let Err(why) = c.inbox.task(t) {
+                    c.rejects.reject(key, why);
+                }
             }
         }
     }
 
     fn densities(&mut self, key: &str, bytes: &[u8]) {
-        for a in &mut self.agents {
-            if let Some(d) = a.rejects.decode::<Density>(key, bytes) {
-                a.inbox.density(d);
+        for c in self.agents.iter_mut().filter_map(|a| a.core.as_mut()) {
+            if let Some(d) = c.rejects.decode::<Density>(key, bytes) {
+                if let Err(why) = c.inbox.density(d) {
+                    c.rejects.reject(key, why);
+                }
             }
+        }
+        if let Ok(d) = protocol::decode::<Density>(bytes) {
+            self.last_density = Some(d);
+        }
+    }
+
+    /// Agents whose restart by the crash schedule falls on this tick come up, with the
+    /// coordinator's task state (as its `state` queryable would serve it).
+    fn restarts(&mut self) {
+        let (t, tick_s) = (self.sim.time_s(), self.sc.time.tick_s);
+        for i in 0..self.agents.len() {
+            let id = self.agents[i].id;
+            if self.agents[i].core.is_some() || !self.sc.faults.restarts(id, t, tick_s) {
+                continue;
+            }
+            let mut core = AgentCore::new(id, &self.sc);
+            let state =
+                encode(&TaskState { task: self.coordinator.task(self.last_ack), density: self.last_density.clone() });
+            if let Some(st) = core.rejects.decode::<TaskState>(&self.keys.state(), &state) {
+                let _ = core.inbox.task(st.task);
+                if let Some(d) = st.density {
+                    let _ = core.inbox.density(d);
+                }
+            }
+            self.agents[i].core = Some(core);
+            self.sim.on_alive("agent", &id.to_string(), true);
+            self.coordinator.on_agent(id, true);
         }
     }
 
@@ -111,11 +158,11 @@ impl Harness {
         let mut step_ms = Vec::new();
         let t0 = Instant::now();
         loop {
+            self.restarts();
             let tick = self.sim.tick();
             let frame = encode(&self.sim.frame(now()));
             sink(&frame_key, &frame)?;
-            if let Some(f) = self.coordinator_rejects.decode::<WorldFrame>(&frame_key, &frame) {
-                let step = self.coordinator.step(&f);
+            if let Some(step) = self.coordinator.on_frame(&frame_key, &frame) {
                 if let Some(s) = &step.summary {
                     let bytes = encode(s);
                     sink(&k.summary(), &bytes)?;
@@ -134,23 +181,38 @@ impl Harness {
                 let bytes = encode(&step.ack);
                 sink(&tick_key, &bytes)?;
                 self.sim.on_ack(&tick_key, &bytes);
+                self.last_ack = step.ack.seq;
             }
             for i in 0..self.agents.len() {
                 let a = &mut self.agents[i];
-                let Some(f) = a.rejects.decode::<WorldFrame>(&frame_key, &frame) else { continue };
-                a.inbox.frame(f);
-                let rejected = a.rejects.count();
-                let Some(r) = a.inbox.take() else { continue };
-                let answer = a.agent.answer(&r.frame, r.task, r.density, rejected);
+                let Some(c) = a.core.as_mut() else { continue };
+                let Some(f) = c.rejects.decode::<WorldFrame>(&frame_key, &frame) else { continue };
+                match c.inbox.frame(f) {
+                    Ok(Arrival::Queued) => {}
+                    Ok(Arrival::Lost) => continue,
+                    Ok(Arrival::Down) => {
+                        if c.inbox.has_answered() {
+                            a.core = None;
+                            let id = a.id;
+                            self.sim.on_alive("agent", &id.to_string(), false);
+                            self.coordinator.on_agent(id, false);
+                        }
+                        continue;
+                    }
+                    Err(why) => {
+                        c.rejects.reject(&frame_key, why);
+                        continue;
+                    }
+                }
+                let Some(r) = c.inbox.take() else { continue };
+                let answer = c.agent.answer(&r.frame, r.task, r.density, &c.rejects);
                 let cmd = encode(&answer.cmd);
                 sink(&a.cmd_key, &cmd)?;
                 self.sim.on_command(&a.cmd_key, &cmd, now());
                 if let Some(st) = &answer.status {
                     let bytes = encode(st);
                     sink(&a.status_key, &bytes)?;
-                    if let Some(st) = self.coordinator_rejects.decode::<AgentStatus>(&a.status_key, &bytes) {
-                        self.coordinator.on_status(&st);
-                    }
+                    self.coordinator.on_status(&a.status_key, &bytes);
                 }
             }
             if self.sim.summary().is_some() {

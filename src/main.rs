@@ -63,6 +63,14 @@ enum Cmd {
         listen: Option<String>,
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
+        /// The run's name, the `<run>` of its keys (default: the scenario's name, this
+        /// process's id and the time); an agent restarted by hand joins with it.
+        #[arg(long)]
+        run: Option<String>,
+        /// End the run when any role process fails, an agent included (by default a
+        /// lost agent loses its robot and the run goes on).
+        #[arg(long)]
+        fail_fast: bool,
     },
     /// Run a campaign: scenarios x seeds, into results.csv, a box plot and a table.
     Campaign {
@@ -236,7 +244,7 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().cmd {
-        Cmd::Run { scenario, out, seed, in_process, realtime, transport, listen, zenoh_config } => {
+        Cmd::Run { scenario, out, seed, in_process, realtime, transport, listen, zenoh_config, run, fail_fast } => {
             run_scenario(RunOptions {
                 scenario,
                 out,
@@ -248,6 +256,8 @@ fn main() -> ExitCode {
                 zenoh_config,
                 progress: true,
                 exe: None,
+                run,
+                fail_fast,
             })
         }
         Cmd::Demo { out, in_process } => {
@@ -266,7 +276,13 @@ fn main() -> ExitCode {
         Cmd::Agent { id, bus } => role(async {
             let keys = Keys::new(&bus.run)?;
             let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
-            agent_node::run(s, keys, id, clock(&bus)).await
+            match agent_node::run(s, keys, id, clock(&bus)).await? {
+                (agent_node::End::Summary, _) => Ok(()),
+                (agent_node::End::Crashed { time_s }, _) => {
+                    Err(format!("agent {id}: scheduled crash at t = {time_s:.2} s").into())
+                }
+                (agent_node::End::Lost(why) | agent_node::End::Failed(why), _) => Err(why.into()),
+            }
         }),
         Cmd::Simulator { scenario, bus } => match load(&scenario.scenario, scenario.seed) {
             Ok(sc) => role(async {

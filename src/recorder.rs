@@ -97,6 +97,8 @@ pub struct Recorder {
     pub stats: Option<SimStats>,
     pub frames: u64,
     pub last_frame_time_s: f64,
+    /// The tick of the last frame recorded.
+    last_seq: Option<u64>,
     /// Robots whose newest status says they are done (`arrived`).
     pub arrived: Vec<bool>,
     pub rejected: protocol::RejectCounter,
@@ -138,6 +140,7 @@ impl Recorder {
             stats: None,
             frames: 0,
             last_frame_time_s: 0.0,
+            last_seq: None,
             arrived: vec![false; scenario.robots.len()],
             rejected: Default::default(),
         };
@@ -174,11 +177,54 @@ impl Recorder {
         Ok(c)
     }
 
-    /// Records one message; decodes the ones the scene, plots and progress need.
+    /// Whether a message is one of this run's: it decodes as its key's type; a frame is
+    /// the next tick (a stray of an old or a far tick is not), a summary is this run's
+    /// and the first, the simulator's report the first. What does not is counted, not
+    /// recorded, so `run.mcap` holds the run as its roles saw it.
+    fn fits(&self, key: &str, kind: Kind, payload: &[u8], frame: &Option<WorldFrame>) -> bool {
+        let r = &self.rejected;
+        match kind {
+            Kind::Frame => match (frame, self.last_seq) {
+                (None, _) => false,
+                (Some(f), Some(k)) if f.seq != k + 1 => {
+                    r.reject(key, if f.seq <= k { protocol::Reject::StaleSeq } else { protocol::Reject::FutureSeq });
+                    false
+                }
+                _ => true,
+            },
+            Kind::Cmd => r.decode::<protocol::WheelCommand>(key, payload).is_some(),
+            Kind::Tick => r.decode::<protocol::TickAck>(key, payload).is_some(),
+            Kind::Targets => r.decode::<protocol::Targets>(key, payload).is_some(),
+            Kind::Task => r.decode::<Task>(key, payload).is_some(),
+            Kind::Density => r.decode::<protocol::Density>(key, payload).is_some(),
+            Kind::Status => r.decode::<AgentStatus>(key, payload).is_some(),
+            Kind::Summary => match r.decode::<RunSummary>(key, payload) {
+                Some(s) if self.summary.is_none() && self.root.strip_prefix("pushswarm/") == Some(s.run.as_str()) => {
+                    true
+                }
+                Some(_) => {
+                    r.reject(key, protocol::Reject::OtherRun);
+                    false
+                }
+                None => false,
+            },
+            Kind::SimStats => self.stats.is_none() && r.decode::<SimStats>(key, payload).is_some(),
+            Kind::Other => {
+                r.reject(key, protocol::Reject::Malformed);
+                false
+            }
+        }
+    }
+
+    /// Records one message of the run ([`Recorder::fits`]); decodes the ones the scene,
+    /// plots and progress need.
     pub fn record(&mut self, key: &str, payload: &[u8]) -> Result<(), Error> {
         let kind = kind_of(&self.root, key);
         // Frames are decoded once, for their time and the scene; the rest only for their stamp.
         let frame = if kind == Kind::Frame { self.rejected.decode::<WorldFrame>(key, payload) } else { None };
+        if !self.fits(key, kind, payload, &frame) {
+            return Ok(());
+        }
         let t = match &frame {
             Some(f) => ns(f.time_s),
             None => serde_json::from_slice::<Stamp>(payload)
@@ -192,6 +238,7 @@ impl Recorder {
             Kind::Frame => {
                 if let Some(f) = frame {
                     self.frames += 1;
+                    self.last_seq = Some(f.seq);
                     self.last_frame_time_s = f.time_s;
                     for r in &f.robots {
                         if let Some(tr) = self.trajectories.robots.get_mut(r.id as usize) {

@@ -14,7 +14,7 @@
 //! because the run ended (an answer to the final frame, sent as the recorder closed) is
 //! counted, not a difference.
 
-use agent::inbox::Inbox;
+use agent::inbox::{Arrival, Inbox};
 use agent::Agent;
 use coordinator::Coordinator;
 use protocol::keys::Keys;
@@ -154,6 +154,7 @@ fn timeless_status(bytes: &[u8]) -> Vec<u8> {
                 r.blank_wall_clock();
             }
             s.rejected_messages = 0;
+            s.rejected_by_reason.clear();
             encode(&s)
         }
         Err(_) => bytes.to_vec(),
@@ -168,6 +169,9 @@ fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
     match decode::<RunSummary>(bytes) {
         Ok(mut s) => {
             s.metrics.report = None;
+            // Liveliness and strays are not recorded: the replay cannot see them.
+            s.agent_events.clear();
+            s.rejected_by_reason.clear();
             s.wall_time_s = 0.0;
             s.processes = 0;
             encode(&s)
@@ -230,27 +234,33 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
     // Agents: every recorded input in file order.
     for &id in &robots {
         let mut agent = Agent::new(id, &sc);
-        let mut inbox = Inbox::new(Clock::Lockstep);
+        let mut inbox = Inbox::for_robot(Clock::Lockstep, id, &sc);
         let role = format!("agent {id}");
+        let none = protocol::RejectCounter::default();
         for m in &msgs {
             if m.topic == keys.frame() {
-                match decode::<WorldFrame>(&m.data) {
-                    Ok(f) => inbox.frame(f),
-                    Err(_) => continue,
+                match decode::<WorldFrame>(&m.data).map(|f| inbox.frame(f)) {
+                    Ok(Ok(Arrival::Queued)) => {}
+                    // A crash by the schedule: the agent that restarts is a fresh one.
+                    Ok(Ok(Arrival::Down)) if inbox.has_answered() => {
+                        agent = Agent::new(id, &sc);
+                        continue;
+                    }
+                    _ => continue,
                 }
             } else if m.topic == keys.task() {
                 if let Ok(t) = decode::<Task>(&m.data) {
-                    inbox.task(t);
+                    let _ = inbox.task(t);
                 }
             } else if m.topic == keys.density() {
                 if let Ok(d) = decode::<Density>(&m.data) {
-                    inbox.density(d);
+                    let _ = inbox.density(d);
                 }
             } else {
                 continue;
             }
             if let Some(r) = inbox.take() {
-                let a = agent.answer(&r.frame, r.task, r.density, 0);
+                let a = agent.answer(&r.frame, r.task, r.density, &none);
                 let tick = a.cmd.seq;
                 report.compare(tick, &role, &keys.cmd(id), cmds.remove(&(id, tick)), &encode(&a.cmd));
                 if let Some(st) = &a.status {
@@ -270,7 +280,7 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
     }
 
     // The coordinator: the recorded frames and statuses.
-    let mut c = Coordinator::new(sc.clone());
+    let mut c = Coordinator::new(sc.clone()).with_run(keys.run());
     let role = "coordinator";
     let mut next_task = |report: &mut ReplayReport, tick: u64, t: &Task| {
         report.compare(tick, role, &keys.task(), tasks.pop_front(), &encode(t));
@@ -282,16 +292,14 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
     report.compare(0, role, &keys.tick(), acks.remove(&0), &encode(&c.initial_ack()));
     for m in &msgs {
         if keys.parse_robot(&m.topic).is_some_and(|(_, leaf)| leaf == "status") {
-            if let Ok(st) = decode::<AgentStatus>(&m.data) {
-                c.on_status(&st);
-            }
+            c.on_status(&m.topic, &m.data);
             continue;
         }
         if m.topic != keys.frame() {
             continue;
         }
         let Ok(f) = decode::<WorldFrame>(&m.data) else { continue };
-        let step = c.step(&f);
+        let Some(step) = c.on_frame(&m.topic, &m.data) else { continue };
         if let Some(s) = &step.summary {
             report.compare(f.seq, role, &keys.summary(), summary.take(), &timeless_summary(&encode(s)));
         }

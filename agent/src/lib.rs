@@ -103,14 +103,21 @@ impl Agent {
     /// One tick as it goes on the wire: [`Agent::step`]'s command, and its status when
     /// the behaviour's state changed or every [`STATUS_EVERY`] ticks (with the pushing
     /// behaviour's report attached).
-    pub fn answer(&mut self, frame: &WorldFrame, task: &Task, density: Option<&Density>, rejected: u64) -> Answer {
-        let (cmd, mut st) = self.step(frame, task, density, rejected);
+    pub fn answer(
+        &mut self,
+        frame: &WorldFrame,
+        task: &Task,
+        density: Option<&Density>,
+        rejects: &protocol::RejectCounter,
+    ) -> Answer {
+        let (cmd, mut st) = self.step(frame, task, density, rejects.count());
         let status = (Some((st.state, &st.detail)) != self.last_state.as_ref().map(|(s, d)| (*s, d))
             || cmd.seq.is_multiple_of(STATUS_EVERY))
         .then(|| {
             if st.behaviour == Behaviour::Solo {
                 st.report = self.report();
             }
+            st.rejected_by_reason = rejects.by_reason();
             self.last_state = Some((st.state, st.detail.clone()));
             st
         });
@@ -210,6 +217,7 @@ impl Agent {
             detail,
             goal_distance_m: distance,
             rejected_messages: rejected,
+            rejected_by_reason: Default::default(),
             report: None,
         };
         (cmd, status)

@@ -59,7 +59,7 @@ fn the_failure_and_its_reason_go_on_the_wire() {
         version: 1,
         kind: TaskKind::Push { robot: 0, object: 0, target, tolerance_m, heading_tolerance_rad },
     };
-    let answer = a.answer(&frame(&sc, 0), &task, None, 0);
+    let answer = a.answer(&frame(&sc, 0), &task, None, &Default::default());
     assert_eq!(answer.cmd.phase, Some(Phase::Failed));
     let why = answer.cmd.failure.expect("a reason");
     assert!(why.starts_with("planner:") && why.len() <= protocol::MAX_REASON_BYTES, "{why}");
@@ -70,5 +70,8 @@ fn the_failure_and_its_reason_go_on_the_wire() {
     let mut b = Agent::new(0, &sc);
     let other =
         Task { kind: TaskKind::Push { robot: 1, object: 0, target, tolerance_m, heading_tolerance_rad }, ..task };
-    assert_eq!(b.answer(&frame(&sc, 0), &other, None, 0).status.unwrap().state, protocol::AgentState::NotThePusher);
+    assert_eq!(
+        b.answer(&frame(&sc, 0), &other, None, &Default::default()).status.unwrap().state,
+        protocol::AgentState::NotThePusher
+    );
 }

@@ -13,7 +13,11 @@ mod swarm;
 mod tests;
 
 use protocol::scenario::{MeanSource, Scenario, TaskSpec};
-use protocol::{AgentStatus, Density, PushReport, RobotGoal, RunSummary, Task, TaskKind, TickAck, WorldFrame};
+use protocol::{
+    AgentEvent, AgentEventKind, AgentStatus, Density, PushReport, Reject, RejectCounter, RobotGoal, RunSummary, Task,
+    TaskKind, TickAck, WorldFrame, MAX_SEQ_AHEAD,
+};
+use std::collections::BTreeSet;
 
 pub struct Coordinator {
     sc: Scenario,
@@ -31,6 +35,18 @@ pub struct Coordinator {
     report: Option<PushReport>,
     /// Swarm pushing: where the object was when it last moved by `STALL_MOVE_M`, and when.
     stall_anchor: Option<([f64; 2], f64)>,
+    /// The run's name, stamped into the summary.
+    run: String,
+    /// Messages that did not decode or did not fit the run.
+    rejects: RejectCounter,
+    /// The tick and time of the last frame stepped.
+    last_frame: Option<(u64, f64)>,
+    /// Agents whose liveliness token is gone, and the run's lost and rejoined events.
+    lost: BTreeSet<u32>,
+    events: Vec<AgentEvent>,
+    /// Agents up again during their downtime by the crash schedule: they rejoin at their
+    /// restart tick, when they answer again.
+    restarting: BTreeSet<u32>,
 }
 
 /// Ticks between two publications of an unchanged task (a heartbeat for agents that
@@ -66,6 +82,12 @@ impl Coordinator {
             prev_mean: None,
             stall_anchor: None,
             report: None,
+            run: String::new(),
+            rejects: RejectCounter::default(),
+            last_frame: None,
+            lost: BTreeSet::new(),
+            events: Vec::new(),
+            restarting: BTreeSet::new(),
         };
         c.current = c.kind(0);
         c
@@ -112,9 +134,99 @@ impl Coordinator {
         }
     }
 
+    /// The run's name (the `<run>` of its keys), stamped into the summary.
+    pub fn with_run(mut self, run: &str) -> Self {
+        self.run = run.to_string();
+        self
+    }
+
+    /// A frame as it came off the wire on `key`: decoded, checked to be the next tick
+    /// (a stale or far-future frame is rejected and counted), then stepped.
+    pub fn on_frame(&mut self, key: &str, bytes: &[u8]) -> Option<CoordinatorStep> {
+        let f = self.rejects.decode::<WorldFrame>(key, bytes)?;
+        let fits = match self.last_frame {
+            Some((k, _)) if f.seq <= k => Err(Reject::StaleSeq),
+            Some((k, _)) if f.seq > k + MAX_SEQ_AHEAD => Err(Reject::FutureSeq),
+            None if f.seq > MAX_SEQ_AHEAD => Err(Reject::FutureSeq),
+            _ => Ok(()),
+        };
+        if let Err(why) = fits {
+            self.rejects.reject(key, why);
+            return None;
+        }
+        Some(self.step(&f))
+    }
+
+    /// A status as it came off the wire on `key` (`…/robot/<id>/status`): decoded, and
+    /// rejected when it names a robot the scenario does not have or another than its key.
+    pub fn on_status(&mut self, key: &str, bytes: &[u8]) {
+        let Some(st) = self.rejects.decode::<AgentStatus>(key, bytes) else { return };
+        let key_robot = key.rsplit('/').nth(1).and_then(|id| id.parse::<u32>().ok());
+        if st.robot as usize >= self.sc.robots.len() {
+            self.rejects.reject(key, Reject::UnknownRobot);
+        } else if key_robot != Some(st.robot) {
+            self.rejects.reject(key, Reject::WrongKey);
+        } else {
+            self.status(&st);
+        }
+    }
+
+    /// Robot `robot`'s agent came up or went (its liveliness token). Before the first
+    /// frame this is the start-up; after it, a loss or a rejoin, listed in the summary.
+    pub fn on_agent(&mut self, robot: u32, up: bool) {
+        let Some((_, t)) = self.last_frame else { return };
+        if robot as usize >= self.sc.robots.len() {
+            return;
+        }
+        let event = match up {
+            false if self.lost.insert(robot) => AgentEventKind::Lost,
+            true if self.sc.faults.down(robot, t) => {
+                self.restarting.insert(robot);
+                return;
+            }
+            true if self.lost.remove(&robot) => AgentEventKind::Rejoined,
+            _ => return,
+        };
+        self.events.push(AgentEvent { robot, event, time_s: t });
+    }
+
+    /// Agents restarted by the crash schedule whose downtime ends at `frame`.
+    fn restarted(&mut self, frame: &WorldFrame) {
+        let faults = &self.sc.faults;
+        let back: Vec<u32> = self.restarting.iter().copied().filter(|r| !faults.down(*r, frame.time_s)).collect();
+        for robot in back {
+            self.restarting.remove(&robot);
+            if self.lost.remove(&robot) {
+                self.events.push(AgentEvent { robot, event: AgentEventKind::Rejoined, time_s: frame.time_s });
+            }
+        }
+    }
+
+    /// The agents lost now.
+    pub fn lost(&self) -> &BTreeSet<u32> {
+        &self.lost
+    }
+
+    /// The simulator went before the run's end: the run fails, with the last frame seen.
+    /// `None` when the run had already ended.
+    pub fn simulator_lost(&mut self) -> Option<RunSummary> {
+        if self.summary.is_some() {
+            return None;
+        }
+        let (seq, t) = self.last_frame.unwrap_or((0, 0.0));
+        let s = self.summarize_at(seq, t, false, format!("simulator lost at t = {t:.2} s"), Default::default());
+        self.summary = Some(s.clone());
+        Some(s)
+    }
+
+    /// Messages rejected so far.
+    pub fn rejects(&self) -> &RejectCounter {
+        &self.rejects
+    }
+
     /// An agent's status: the pushing robot's report goes into the summary. Wall-clock
     /// figures only; completion is judged from the frames.
-    pub fn on_status(&mut self, status: &AgentStatus) {
+    fn status(&mut self, status: &AgentStatus) {
         if let TaskSpec::Push { robot, .. } = &self.sc.task {
             if status.robot == *robot && status.report.is_some() {
                 self.report.clone_from(&status.report);
@@ -184,6 +296,10 @@ impl Coordinator {
     /// One frame: the acknowledgement of the next tick, the task when it changed (or a
     /// heartbeat), the next density, and the summary when the run ends now.
     pub fn step(&mut self, frame: &WorldFrame) -> CoordinatorStep {
+        self.last_frame = Some((frame.seq, frame.time_s));
+        if !self.restarting.is_empty() {
+            self.restarted(frame);
+        }
         if self.summary.is_some() {
             return self.advance(frame, TaskKind::Done, None);
         }

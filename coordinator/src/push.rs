@@ -17,7 +17,8 @@ impl Coordinator {
         let me = frame.robot(robot);
         let phase = me.and_then(|r| r.phase);
         let (done, failed) = (phase == Some(Phase::Done), phase == Some(Phase::Failed));
-        if !(done || failed || out_of_time) {
+        let lost = self.lost.contains(&robot);
+        if !(done || failed || lost || out_of_time) {
             let kind = self.current.clone();
             return self.advance(frame, kind, None);
         }
@@ -25,11 +26,14 @@ impl Coordinator {
         let (pos_err, rot_err) =
             o.map_or((f64::INFINITY, f64::INFINITY), |o| pose_error([o.pose.x, o.pose.y, o.pose.theta], target));
         let within = pos_err <= tolerance_m && rot_err <= heading_tolerance_rad;
-        let success = done && within;
+        let success = done && within && !lost;
         if success {
             self.reached[0] = Some(frame.time_s);
         }
-        let reason = if failed {
+        let reason = if lost {
+            let at = self.events.iter().rev().find(|e| e.robot == robot).map_or(frame.time_s, |e| e.time_s);
+            format!("robot {robot}, the pushing robot, lost at t = {at:.2} s")
+        } else if failed {
             match me.and_then(|r| r.failure.as_deref()) {
                 Some(why) => format!("the pushing behaviour failed: {why}"),
                 None => "the pushing behaviour failed".to_string(),

@@ -26,14 +26,27 @@ impl Coordinator {
     }
 
     pub(crate) fn summarize(&self, frame: &WorldFrame, success: bool, reason: String, metrics: Metrics) -> RunSummary {
+        self.summarize_at(frame.seq, frame.time_s, success, reason, metrics)
+    }
+
+    /// The summary at tick `seq`, time `time_s`.
+    pub(crate) fn summarize_at(
+        &self,
+        seq: u64,
+        time_s: f64,
+        success: bool,
+        reason: String,
+        metrics: Metrics,
+    ) -> RunSummary {
         RunSummary {
+            run: self.run.clone(),
             scenario: self.sc.name.clone(),
             seed: self.sc.seed,
             success,
             reason,
-            sim_time_s: frame.time_s,
+            sim_time_s: time_s,
             wall_time_s: 0.0,
-            ticks: frame.seq,
+            ticks: seq,
             robots: self.sc.robots.len() as u32,
             processes: 0,
             targets: self
@@ -43,6 +56,8 @@ impl Coordinator {
                 .map(|(name, t)| TargetResult { name, reached_at_s: *t })
                 .collect(),
             metrics,
+            agent_events: self.events.clone(),
+            rejected_by_reason: self.rejects.by_reason(),
         }
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::messages::*;
 use crate::summary::RunSummary;
+use schemars::JsonSchema;
 use serde::{de::DeserializeOwned, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -33,10 +34,70 @@ pub fn decode<T: DeserializeOwned + Validate>(bytes: &[u8]) -> Result<T, DecodeE
     Ok(msg)
 }
 
-/// Counts rejected messages; shared between a role's subscribers.
+/// Why a message was rejected: it did not decode, or it decoded but does not fit the
+/// run (DESIGN.md §4). On the wire (`rejected_by_reason` in `sim_stats`, the agents'
+/// status and the summary) as snake_case names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, serde::Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Reject {
+    /// Not JSON of the message's shape (empty, binary, truncated, wrong types, too large
+    /// a number).
+    Malformed,
+    /// Decodes but fails validation (a non-finite number, a negative time, too long a
+    /// reason).
+    Invalid,
+    /// Names a robot the scenario does not have.
+    UnknownRobot,
+    /// Names another robot than its key (`robot/3/cmd` carrying robot 5's command).
+    WrongKey,
+    /// A tick already answered or stepped (a duplicate, a late answer).
+    StaleSeq,
+    /// A tick far ahead of the run's (no process of the run sends it).
+    FutureSeq,
+    /// A task version the coordinator cannot have published by now, or an older one.
+    UnknownTaskVersion,
+    /// A second, different copy of a task version or a density already held.
+    Conflicting,
+    /// A summary of another run.
+    OtherRun,
+}
+
+impl Reject {
+    pub const ALL: [Reject; 9] = [
+        Reject::Malformed,
+        Reject::Invalid,
+        Reject::UnknownRobot,
+        Reject::WrongKey,
+        Reject::StaleSeq,
+        Reject::FutureSeq,
+        Reject::UnknownTaskVersion,
+        Reject::Conflicting,
+        Reject::OtherRun,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Reject::Malformed => "malformed",
+            Reject::Invalid => "invalid",
+            Reject::UnknownRobot => "unknown_robot",
+            Reject::WrongKey => "wrong_key",
+            Reject::StaleSeq => "stale_seq",
+            Reject::FutureSeq => "future_seq",
+            Reject::UnknownTaskVersion => "unknown_task_version",
+            Reject::Conflicting => "conflicting",
+            Reject::OtherRun => "other_run",
+        }
+    }
+}
+
+/// Rejections by reason, as reported on the wire (reasons with a zero count left out).
+pub type Rejections = std::collections::BTreeMap<Reject, u64>;
+
+/// Counts rejected messages by reason; shared between a role's subscribers (lock-free,
+/// no allocation on the hot path).
 #[derive(Debug, Default)]
 pub struct RejectCounter {
-    count: AtomicU64,
+    counts: [AtomicU64; Reject::ALL.len()],
 }
 
 impl RejectCounter {
@@ -45,21 +106,38 @@ impl RejectCounter {
         match decode(bytes) {
             Ok(m) => Some(m),
             Err(e) => {
-                let n = self.count.fetch_add(1, Ordering::Relaxed) + 1;
-                tracing::warn!(key, reason = %e, rejected_total = n, "rejected message");
+                let why = match e {
+                    DecodeError::Malformed(_) => Reject::Malformed,
+                    DecodeError::Invalid(_) => Reject::Invalid,
+                };
+                self.count_as(key, why, &e.to_string());
                 None
             }
         }
     }
 
     /// Counts and logs a message that decoded but does not fit the run.
-    pub fn reject(&self, key: &str, reason: &str) {
-        let n = self.count.fetch_add(1, Ordering::Relaxed) + 1;
-        tracing::warn!(key, reason, rejected_total = n, "rejected message");
+    pub fn reject(&self, key: &str, why: Reject) {
+        self.count_as(key, why, why.as_str());
     }
 
+    fn count_as(&self, key: &str, why: Reject, detail: &str) {
+        self.counts[why as usize].fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(key, reason = why.as_str(), detail, rejected_total = self.count(), "rejected message");
+    }
+
+    /// Every rejection so far.
     pub fn count(&self) -> u64 {
-        self.count.load(Ordering::Relaxed)
+        self.counts.iter().map(|c| c.load(Ordering::Relaxed)).sum()
+    }
+
+    /// Rejections so far by reason.
+    pub fn by_reason(&self) -> Rejections {
+        Reject::ALL
+            .iter()
+            .map(|r| (*r, self.counts[*r as usize].load(Ordering::Relaxed)))
+            .filter(|(_, n)| *n > 0)
+            .collect()
     }
 }
 
@@ -190,6 +268,13 @@ impl Validate for Density {
             }
         }
         Ok(())
+    }
+}
+
+impl Validate for TaskState {
+    fn validate(&self) -> Result<(), String> {
+        self.task.validate()?;
+        self.density.as_ref().map_or(Ok(()), Validate::validate)
     }
 }
 
@@ -351,6 +436,7 @@ mod tests {
             .decode::<WheelCommand>("k", br#"{"seq":-1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#)
             .is_none());
         assert_eq!(counter.count(), 5);
+        assert_eq!(counter.by_reason(), Rejections::from([(Reject::Malformed, 5)]));
         let ok =
             counter.decode::<WheelCommand>("k", br#"{"seq":1,"time_s":0,"robot":0,"left_rad_s":1,"right_rad_s":0}"#);
         assert!(ok.is_some());

@@ -51,6 +51,10 @@ impl Keys {
     pub fn scenario(&self) -> String {
         format!("{}/scenario", self.root)
     }
+    /// Queryable that serves the task in force and the newest density ([`crate::TaskState`]).
+    pub fn state(&self) -> String {
+        format!("{}/state", self.root)
+    }
     pub fn cmd(&self, robot: u32) -> String {
         format!("{}/robot/{robot}/cmd", self.root)
     }

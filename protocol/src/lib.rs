@@ -11,10 +11,10 @@ pub mod scenario;
 pub mod schemas;
 pub mod summary;
 
-pub use codec::{decode, encode, DecodeError, RejectCounter, Validate};
+pub use codec::{decode, encode, DecodeError, Reject, RejectCounter, Rejections, Validate};
 pub use messages::*;
 pub use scenario::Scenario;
-pub use summary::{Metrics, RunSummary, TargetResult, WALL_CLOCK_METRICS};
+pub use summary::{AgentEvent, AgentEventKind, Metrics, RunSummary, TargetResult, WALL_CLOCK_METRICS};
 
 /// How a run is paced (DESIGN.md §6); every role of a run uses the same.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,4 +28,4 @@ pub enum Clock {
 }
 
 /// Wire-protocol version; bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;

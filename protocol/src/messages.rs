@@ -152,6 +152,10 @@ impl From<Phase> for AgentState {
     }
 }
 
+/// How far ahead of the newest tick a role has seen a message's `seq` may be before it
+/// is "far in the future" and rejected (no process of the run sends such a tick).
+pub const MAX_SEQ_AHEAD: u64 = 100;
+
 /// The longest failure reason carried on the wire, bytes.
 pub const MAX_REASON_BYTES: usize = 256;
 
@@ -323,6 +327,16 @@ pub struct TickAck {
     pub task_version: u64,
 }
 
+/// What an agent that joins late needs (a restarted agent, one on a host that came up
+/// late): the task in force and the newest density, as the coordinator last published
+/// them. Served by the coordinator's queryable `pushswarm/<run>/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TaskState {
+    pub task: Task,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<Density>,
+}
+
 /// The task density of tick `seq`, thesis (4.2)–(4.4): computed by the coordinator
 /// from frame `seq − 1`. Key: `pushswarm/<run>/density`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -374,8 +388,11 @@ pub struct AgentStatus {
     pub detail: Option<String>,
     /// Distance to the behaviour's goal, metres, when it has one.
     pub goal_distance_m: Option<f64>,
-    /// Messages this agent rejected so far (bad payloads).
+    /// Messages this agent rejected so far (bad payloads, messages that do not fit the run).
     pub rejected_messages: u64,
+    /// The same by reason.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub rejected_by_reason: crate::Rejections,
     /// Figures of a pushing behaviour, when it has them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub report: Option<PushReport>,
@@ -424,6 +441,14 @@ pub struct SimStats {
     pub lockstep_timeouts: u64,
     pub late_commands: u64,
     pub rejected_messages: u64,
+    /// The same by reason.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub rejected_by_reason: crate::Rejections,
+    /// Commands and frames lost by the scenario's `[faults]`.
+    #[serde(default)]
+    pub dropped_commands: u64,
+    #[serde(default)]
+    pub dropped_frames: u64,
     /// The plant's true object poses at the end, by object index (frames carry the
     /// motion capture's noisy ones).
     #[serde(default)]

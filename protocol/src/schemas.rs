@@ -11,8 +11,18 @@ pub fn name(short: &str) -> String {
 }
 
 /// The short names of every message type on the bus.
-pub const MESSAGES: [&str; 9] =
-    ["WorldFrame", "WheelCommand", "Task", "TickAck", "Density", "Targets", "AgentStatus", "RunSummary", "SimStats"];
+pub const MESSAGES: [&str; 10] = [
+    "WorldFrame",
+    "WheelCommand",
+    "Task",
+    "TickAck",
+    "Density",
+    "Targets",
+    "AgentStatus",
+    "RunSummary",
+    "SimStats",
+    "TaskState",
+];
 
 /// The schema of the message type named `short` (one of [`MESSAGES`]).
 pub fn message(short: &str) -> Option<Schema> {
@@ -26,6 +36,7 @@ pub fn message(short: &str) -> Option<Schema> {
         "AgentStatus" => schema_for!(AgentStatus),
         "RunSummary" => schema_for!(RunSummary),
         "SimStats" => schema_for!(SimStats),
+        "TaskState" => schema_for!(TaskState),
         _ => return None,
     })
 }

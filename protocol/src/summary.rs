@@ -15,6 +15,10 @@ pub struct TargetResult {
 /// Key: `pushswarm/<run>/summary`; also the launcher's `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RunSummary {
+    /// The run's name (the `<run>` of its keys): a summary of another run is not this
+    /// run's end.
+    #[serde(default)]
+    pub run: String,
     pub scenario: String,
     pub seed: u64,
     pub success: bool,
@@ -30,6 +34,28 @@ pub struct RunSummary {
     pub targets: Vec<TargetResult>,
     /// Behaviour-specific figures: errors, times, δ.
     pub metrics: Metrics,
+    /// Agents lost (their liveliness token went) and rejoined, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub agent_events: Vec<AgentEvent>,
+    /// Messages the coordinator rejected, by reason.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub rejected_by_reason: crate::Rejections,
+}
+
+/// An agent that went or came back during a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct AgentEvent {
+    pub robot: u32,
+    pub event: AgentEventKind,
+    /// Simulated time of the last frame the coordinator had seen, s.
+    pub time_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentEventKind {
+    Lost,
+    Rejoined,
 }
 
 /// A run's figures, by task kind; each present only where it applies (summary.json

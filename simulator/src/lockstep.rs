@@ -3,12 +3,16 @@
 //! has published its task for tick k + 1, or when the wall-clock timeout passes (then the
 //! missing robots hold still). Time is passed in; nothing here reads a clock.
 
+use protocol::Reject;
 use std::collections::BTreeSet;
 
 #[derive(Debug, Clone)]
 pub struct Lockstep {
     tick: u64,
     live: BTreeSet<u32>,
+    /// Robots whose agent came up during a tick: waited for from the next frame on (the
+    /// frame already out may not have reached them).
+    joining: BTreeSet<u32>,
     answered: BTreeSet<u32>,
     coordinator_done: bool,
     started_at: f64,
@@ -34,6 +38,7 @@ impl Lockstep {
         Self {
             tick: 0,
             live: BTreeSet::new(),
+            joining: BTreeSet::new(),
             answered: BTreeSet::new(),
             coordinator_done: false,
             started_at: 0.0,
@@ -43,39 +48,63 @@ impl Lockstep {
         }
     }
 
+    /// Robot `robot`'s agent came up (waited for from the next frame) or went (not
+    /// waited for from now on).
     pub fn set_live(&mut self, robot: u32, live: bool) {
         if live {
-            self.live.insert(robot);
+            self.joining.insert(robot);
         } else {
             self.live.remove(&robot);
+            self.joining.remove(&robot);
         }
     }
 
-    /// Frame `tick` was published at `now`.
-    pub fn begin(&mut self, tick: u64, now: f64) {
+    /// Whether robot `robot` is waited for, or will be from the next frame.
+    pub fn is_live(&self, robot: u32) -> bool {
+        self.live.contains(&robot) || self.joining.contains(&robot)
+    }
+
+    /// Frame `tick` was published at `now`; `excused` robots are not waited for at this
+    /// tick (their frame is lost, or their agent is down by the scenario's faults).
+    pub fn begin(&mut self, tick: u64, now: f64, excused: impl IntoIterator<Item = u32>) {
+        self.live.append(&mut self.joining);
         self.tick = tick;
         self.answered.clear();
+        self.answered.extend(excused);
         self.coordinator_done = false;
         self.started_at = now;
     }
 
-    /// A command for tick `seq` from `robot`; returns whether it counts for this tick.
-    pub fn command(&mut self, robot: u32, seq: u64) -> bool {
-        if seq == self.tick {
-            self.answered.insert(robot);
-            true
-        } else {
-            if seq < self.tick {
-                self.late += 1;
-            }
-            false
-        }
+    /// The tick open now.
+    pub fn tick(&self) -> u64 {
+        self.tick
     }
 
-    /// The coordinator's task for tick `seq` arrived.
-    pub fn task(&mut self, seq: u64) {
+    /// A command for tick `seq` from `robot`: it counts for this tick, or is stale (a
+    /// tick already stepped), from the future, or a second answer to this tick.
+    pub fn command(&mut self, robot: u32, seq: u64) -> Result<(), Reject> {
+        if seq < self.tick {
+            self.late += 1;
+            return Err(Reject::StaleSeq);
+        }
         if seq > self.tick {
-            self.coordinator_done = true;
+            return Err(Reject::FutureSeq);
+        }
+        if !self.answered.insert(robot) {
+            return Err(Reject::Conflicting);
+        }
+        Ok(())
+    }
+
+    /// The coordinator's acknowledgement of this tick (it names tick + 1).
+    pub fn acknowledge(&mut self, seq: u64) -> Result<(), Reject> {
+        match seq.cmp(&(self.tick + 1)) {
+            std::cmp::Ordering::Less => Err(Reject::StaleSeq),
+            std::cmp::Ordering::Greater => Err(Reject::FutureSeq),
+            std::cmp::Ordering::Equal => {
+                self.coordinator_done = true;
+                Ok(())
+            }
         }
     }
 
@@ -116,14 +145,19 @@ mod tests {
         let mut l = Lockstep::new(1.0);
         l.set_live(0, true);
         l.set_live(1, true);
-        l.begin(5, 0.0);
+        l.begin(5, 0.0, []);
         assert_eq!(l.gate(0.1), Gate::Wait);
-        assert!(l.command(0, 5));
-        assert!(!l.command(1, 4), "a stale command does not count");
+        assert_eq!(l.command(0, 5), Ok(()));
+        assert_eq!(l.command(1, 4), Err(Reject::StaleSeq), "a stale command does not count");
         assert_eq!(l.late, 1);
-        l.command(1, 5);
+        assert_eq!(l.command(1, 6), Err(Reject::FutureSeq));
+        assert_eq!(l.command(0, 5), Err(Reject::Conflicting), "a tick is answered once");
+        assert_eq!(l.command(1, 5), Ok(()));
         assert_eq!(l.gate(0.1), Gate::Wait, "the coordinator has not answered");
-        l.task(6);
+        assert_eq!(l.acknowledge(5), Err(Reject::StaleSeq));
+        assert_eq!(l.acknowledge(7), Err(Reject::FutureSeq));
+        assert_eq!(l.gate(0.1), Gate::Wait);
+        assert_eq!(l.acknowledge(6), Ok(()));
         assert_eq!(l.gate(0.1), Gate::Step { missing: vec![] });
     }
 
@@ -132,18 +166,34 @@ mod tests {
         let mut l = Lockstep::new(1.0);
         l.set_live(0, true);
         l.set_live(1, true);
-        l.begin(0, 10.0);
-        l.command(0, 0);
-        l.task(1);
+        l.begin(0, 10.0, []);
+        l.command(0, 0).unwrap();
+        l.acknowledge(1).unwrap();
         assert_eq!(l.gate(10.5), Gate::Wait);
         assert_eq!(l.gate(11.0), Gate::Step { missing: vec![1] });
         assert_eq!(l.timeouts, 1);
-        // A robot that left (liveliness token gone) is not waited for.
+        // A robot that left (liveliness token gone) is not waited for, at once.
+        l.begin(1, 12.0, []);
+        l.command(0, 1).unwrap();
+        l.acknowledge(2).unwrap();
+        assert_eq!(l.gate(12.0), Gate::Wait);
         l.set_live(1, false);
-        l.begin(1, 12.0);
-        l.command(0, 1);
-        l.task(2);
         assert_eq!(l.gate(12.0), Gate::Step { missing: vec![] });
+        // One that comes back mid-tick is waited for from the next frame, not this one.
+        l.begin(2, 13.0, []);
+        l.set_live(1, true);
+        l.command(0, 2).unwrap();
+        l.acknowledge(3).unwrap();
+        assert_eq!(l.gate(13.0), Gate::Step { missing: vec![] });
+        l.begin(3, 14.0, []);
+        l.command(0, 3).unwrap();
+        l.acknowledge(4).unwrap();
+        assert_eq!(l.gate(14.0), Gate::Wait, "robot 1 is waited for now");
+        // An excused robot (its frame lost) is not.
+        l.begin(4, 15.0, [1]);
+        l.command(0, 4).unwrap();
+        l.acknowledge(5).unwrap();
+        assert_eq!(l.gate(15.0), Gate::Step { missing: vec![] });
     }
 }
 

@@ -15,17 +15,43 @@
 //! 4. unless the coordinator's summary has come ([`Simulator::summary`]), which ends the
 //!    run at frame k, [`Simulator::step`] advances the plant to k + 1.
 //!
-//! A summary, a command or an acknowledgement acts only once it decodes and validates; a
-//! command that names another robot than its key, or no robot of the scenario, is
-//! rejected and counted like a payload that does not decode.
+//! A summary, a command or an acknowledgement acts only once it decodes, validates and
+//! fits the run (DESIGN.md §4); what does not is rejected and counted by reason
+//! ([`protocol::Reject`]): a command naming no robot of the scenario or another robot
+//! than its key, a stale, future or second answer to a tick, an acknowledgement of
+//! another tick or of a task version the coordinator cannot have published, another
+//! run's summary.
+//!
+//! Faults (DESIGN.md §5): an agent whose liveliness token goes is not waited for from
+//! that moment and its robot holds still; one that comes up is waited for from the next
+//! frame. The scenario's `[faults]` are applied here, as the radio link would: a dropped
+//! command leaves the robot on its last command, a robot whose frame is dropped is not
+//! waited for and keeps its last command, commands can reach the robots ticks late, and
+//! an agent down by the crash schedule is not waited for; at its restart tick the
+//! simulator waits for the fresh agent ([`Simulator::awaiting`]), so crash runs are as
+//! deterministic as clean ones.
 
 use crate::lockstep::{Gate, Lockstep, Watchdog};
 use crate::{Mocap, Plant};
 use protocol::keys::Keys;
+use protocol::scenario::FaultsSpec;
 use protocol::{
-    Beacon, Clock, Phase, RejectCounter, RunSummary, Scenario, SimStats, TickAck, WheelCommand, WorldFrame,
+    Beacon, Clock, Phase, Reject, RejectCounter, RunSummary, Scenario, SimStats, TickAck, WheelCommand, WorldFrame,
 };
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
+
+/// What a robot's wheels do over one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Slot {
+    /// No command: hold still.
+    Hold,
+    /// The robot's frame was lost: keep the last command.
+    Keep,
+    /// The command was lost on the way: keep the last one.
+    Dropped,
+    /// Left and right wheel speeds, rad/s.
+    Wheels([f64; 2]),
+}
 
 /// The simulator of one run.
 pub struct Simulator {
@@ -36,7 +62,22 @@ pub struct Simulator {
     lockstep: Lockstep,
     watchdog: Watchdog,
     /// This tick's command per robot (lockstep), or the newest one (real time).
-    cmds: Vec<Option<[f64; 2]>>,
+    cmds: Vec<Slot>,
+    /// The wheel speeds each robot runs now (what a lost command leaves it on).
+    applied: Vec<Option<[f64; 2]>>,
+    /// Commands on their way, oldest first (`faults.command_delay_ticks`).
+    delayed: VecDeque<Vec<Slot>>,
+    /// Real time: the newest tick each robot answered.
+    answered_seq: Vec<Option<u64>>,
+    faults: FaultsSpec,
+    seed: u64,
+    tick_s: f64,
+    dropped_commands: u64,
+    dropped_frames: u64,
+    /// A frame has been handed out (the run has started).
+    started: bool,
+    /// When the coordinator's token went after the start, simulated s.
+    coordinator_lost_at: Option<f64>,
     /// Each robot's newest broadcast, relayed in the next frame.
     beacons: Vec<Option<Beacon>>,
     /// Each robot's newest phase and failure reason, relayed likewise.
@@ -62,7 +103,17 @@ impl Simulator {
             mocap: Mocap::new(&scenario.noise, scenario.seed),
             lockstep: Lockstep::new(scenario.time.lockstep_timeout_s),
             watchdog: Watchdog::new(n, scenario.time.watchdog_s),
-            cmds: vec![None; n],
+            cmds: vec![Slot::Hold; n],
+            applied: vec![None; n],
+            delayed: VecDeque::new(),
+            answered_seq: vec![None; n],
+            faults: scenario.faults.clone(),
+            seed: scenario.seed,
+            tick_s: scenario.time.tick_s,
+            dropped_commands: 0,
+            dropped_frames: 0,
+            started: false,
+            coordinator_lost_at: None,
             beacons: vec![None; n],
             phases: vec![(None, None); n],
             task_version: 0,
@@ -80,50 +131,77 @@ impl Simulator {
     /// so a shell wakes its loop once per tick, not once per message.
     pub fn on_command(&mut self, key: &str, bytes: &[u8], now: f64) -> bool {
         let Some(c) = self.rejects.decode::<WheelCommand>(key, bytes) else { return false };
-        if self.keys.parse_robot(key).map(|(id, _)| id) != Some(c.robot) {
-            self.rejects.reject(key, "the command names another robot than its key");
-            return false;
-        }
         let r = c.robot as usize;
-        if r >= self.cmds.len() {
-            self.rejects.reject(key, "no such robot in the scenario");
+        let fits = if r >= self.cmds.len() {
+            Err(Reject::UnknownRobot)
+        } else if self.keys.parse_robot(key).map(|(id, _)| id) != Some(c.robot) {
+            Err(Reject::WrongKey)
+        } else {
+            match self.clock {
+                Clock::Lockstep => self.lockstep.command(c.robot, c.seq),
+                Clock::Realtime if c.seq > self.plant.tick() => Err(Reject::FutureSeq),
+                Clock::Realtime if self.answered_seq[r].is_some_and(|s| s >= c.seq) => Err(Reject::StaleSeq),
+                Clock::Realtime => Ok(()),
+            }
+        };
+        if let Err(why) = fits {
+            self.rejects.reject(key, why);
             return false;
         }
         match self.clock {
-            Clock::Lockstep => {
-                if !self.lockstep.command(c.robot, c.seq) {
-                    return false;
-                }
-                self.last_answer_at = now;
+            Clock::Lockstep => self.last_answer_at = now,
+            Clock::Realtime => {
+                self.answered_seq[r] = Some(c.seq);
+                self.watchdog.fed(c.robot, now);
             }
-            Clock::Realtime => self.watchdog.fed(c.robot, now),
         }
-        self.cmds[r] = Some([c.left_rad_s, c.right_rad_s]);
-        self.beacons[r] = c.beacon;
-        self.phases[r] = (c.phase, c.failure);
+        if self.faults.drops_command(self.seed, c.robot, c.seq) {
+            self.cmds[r] = Slot::Dropped;
+        } else {
+            self.cmds[r] = Slot::Wheels([c.left_rad_s, c.right_rad_s]);
+            self.beacons[r] = c.beacon;
+            self.phases[r] = (c.phase, c.failure);
+        }
         self.clock == Clock::Lockstep && self.lockstep.ready()
     }
 
     /// The coordinator's acknowledgement: tick `seq` may run under its task version.
-    /// Returns whether a shell should look again (always, once it decodes: an
-    /// acknowledgement also completes the start-up).
+    /// Returns whether a shell should look again (an acknowledgement also completes the
+    /// start-up). Lockstep: it must name the next tick (tick 0 before the start) and the
+    /// task version in force or the next one.
     pub fn on_ack(&mut self, key: &str, bytes: &[u8]) -> bool {
         let Some(a) = self.rejects.decode::<TickAck>(key, bytes) else { return false };
+        let fits = if a.task_version < self.task_version || a.task_version > self.task_version + 1 {
+            Err(Reject::UnknownTaskVersion)
+        } else if self.clock == Clock::Realtime {
+            Ok(())
+        } else if !self.started {
+            match a.seq {
+                0 => Ok(()),
+                _ => Err(Reject::FutureSeq),
+            }
+        } else {
+            self.lockstep.acknowledge(a.seq)
+        };
+        if let Err(why) = fits {
+            self.rejects.reject(key, why);
+            return false;
+        }
         self.acked = true;
-        self.task_version = self.task_version.max(a.task_version);
-        self.lockstep.task(a.seq);
+        self.task_version = a.task_version;
         true
     }
 
-    /// The run's summary: the simulator stops before its next step.
+    /// The run's summary: the simulator stops before its next step. Another run's
+    /// summary is rejected.
     pub fn on_summary(&mut self, key: &str, bytes: &[u8]) -> bool {
-        match self.rejects.decode::<RunSummary>(key, bytes) {
-            Some(s) => {
-                self.summary.get_or_insert(s);
-                true
-            }
-            None => false,
+        let Some(s) = self.rejects.decode::<RunSummary>(key, bytes) else { return false };
+        if s.run != self.keys.run() {
+            self.rejects.reject(key, Reject::OtherRun);
+            return false;
         }
+        self.summary.get_or_insert(s);
+        true
     }
 
     /// A liveliness token of `role` `id` came up or went.
@@ -141,9 +219,28 @@ impl Simulator {
                     }
                 }
             }
-            "coordinator" => self.coordinator_up = up,
+            "coordinator" => {
+                self.coordinator_up = up;
+                if !up && self.started {
+                    self.coordinator_lost_at.get_or_insert(self.plant.time_s());
+                }
+            }
             _ => {}
         }
+    }
+
+    /// Why the run cannot go on: the coordinator went after the start.
+    pub fn lost(&self) -> Option<String> {
+        self.coordinator_lost_at.map(|t| format!("coordinator lost at t = {t:.2} s"))
+    }
+
+    /// Lockstep: robots whose agent restarts at the current tick by the crash schedule
+    /// and is not up yet; a shell waits for them before it hands out the frame.
+    pub fn awaiting(&self) -> Vec<u32> {
+        let t = self.plant.time_s();
+        (0..self.cmds.len() as u32)
+            .filter(|r| self.faults.restarts(*r, t, self.tick_s) && !self.lockstep.is_live(*r))
+            .collect()
     }
 
     /// Whether the run may start: every agent and the coordinator live, tick 0
@@ -164,6 +261,7 @@ impl Simulator {
     /// beacon and phase of its previous command relayed.
     pub fn frame(&mut self, now: f64) -> WorldFrame {
         let k = self.plant.tick();
+        let t = self.plant.time_s();
         let mut frame = self.mocap.observe(self.plant.frame());
         frame.task_version = if self.clock == Clock::Lockstep { self.task_version } else { 0 };
         for ((r, b), ph) in frame.robots.iter_mut().zip(&self.beacons).zip(&self.phases) {
@@ -171,10 +269,18 @@ impl Simulator {
             r.phase = ph.0;
             r.failure.clone_from(&ph.1);
         }
-        self.lockstep.begin(k, now);
+        let (faults, seed) = (&self.faults, self.seed);
+        let lost_frame = |r: u32| faults.drops_frame(seed, r, k);
+        let down = |r: u32| faults.down(r, t);
+        let n = self.cmds.len() as u32;
+        self.dropped_frames += (0..n).filter(|r| !down(*r) && lost_frame(*r)).count() as u64;
+        self.lockstep.begin(k, now, (0..n).filter(|r| down(*r) || lost_frame(*r)));
         if self.clock == Clock::Lockstep {
-            self.cmds.iter_mut().for_each(|c| *c = None);
+            for (r, c) in self.cmds.iter_mut().enumerate() {
+                *c = if !down(r as u32) && lost_frame(r as u32) { Slot::Keep } else { Slot::Hold };
+            }
         }
+        self.started = true;
         self.published_at = now;
         frame
     }
@@ -196,20 +302,46 @@ impl Simulator {
 
     /// Sets every robot's wheels for the step from k to k + 1. A robot without a
     /// command for this tick (lockstep), or whose commands went silent for longer than
-    /// `time.watchdog_s` (real time), holds still. Returns the round trip of this tick,
-    /// frame to its last command, s, when every robot answered (lockstep).
+    /// `time.watchdog_s` (real time), holds still; one whose command or frame was lost
+    /// keeps its last command; with `faults.command_delay_ticks` = d, the commands
+    /// answering frame k − d are the ones applied. Returns the round trip of this tick,
+    /// frame to its last command, s, when every live agent answered (lockstep).
     pub fn apply(&mut self, now: f64) -> Option<f64> {
         let stale: BTreeSet<u32> = match self.clock {
             Clock::Realtime => self.watchdog.stale(now).collect(),
             Clock::Lockstep => BTreeSet::new(),
         };
-        for (r, c) in self.cmds.iter().enumerate() {
-            match c {
-                Some([l, rr]) if !stale.contains(&(r as u32)) => self.plant.set_command(r as u32, *l, *rr),
-                _ => self.plant.hold(r as u32),
+        let d = self.faults.command_delay_ticks as usize;
+        let now_slots: Vec<Slot> = if d == 0 {
+            std::mem::take(&mut self.cmds)
+        } else {
+            self.delayed.push_back(self.cmds.clone());
+            match self.delayed.len() > d {
+                true => self.delayed.pop_front().unwrap_or_default(),
+                false => vec![Slot::Hold; self.cmds.len()],
             }
+        };
+        for (r, slot) in now_slots.iter().enumerate() {
+            let wheels = match slot {
+                _ if stale.contains(&(r as u32)) => None,
+                Slot::Hold => None,
+                Slot::Keep => self.applied[r],
+                Slot::Dropped => {
+                    self.dropped_commands += 1;
+                    self.applied[r]
+                }
+                Slot::Wheels(w) => Some(*w),
+            };
+            match wheels {
+                Some([l, rr]) => self.plant.set_command(r as u32, l, rr),
+                None => self.plant.hold(r as u32),
+            }
+            self.applied[r] = wheels;
         }
-        (self.clock == Clock::Lockstep && self.cmds.iter().all(Option::is_some))
+        if d == 0 {
+            self.cmds = now_slots;
+        }
+        (self.clock == Clock::Lockstep && self.lockstep.unanswered().is_empty())
             .then_some(self.last_answer_at - self.published_at)
     }
 
@@ -225,6 +357,11 @@ impl Simulator {
 
     pub fn tick(&self) -> u64 {
         self.plant.tick()
+    }
+
+    /// Simulated time of the current tick, s.
+    pub fn time_s(&self) -> f64 {
+        self.plant.time_s()
     }
 
     /// The end-of-run report. Timing figures are the shell's: `wall_s` of the run,
@@ -244,6 +381,9 @@ impl Simulator {
             lockstep_timeouts: self.lockstep.timeouts,
             late_commands: self.lockstep.late,
             rejected_messages: self.rejects.count(),
+            rejected_by_reason: self.rejects.by_reason(),
+            dropped_commands: self.dropped_commands,
+            dropped_frames: self.dropped_frames,
             final_objects: self.plant.frame().objects.iter().map(|o| o.pose).collect(),
         }
     }

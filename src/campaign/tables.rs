@@ -172,6 +172,9 @@ mod tests {
             processes: 1,
             targets: Vec::new(),
             metrics,
+            run: String::new(),
+            agent_events: Vec::new(),
+            rejected_by_reason: Default::default(),
         };
         let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None });
         Row { scenario: format!("s-{robots}"), robots, seed: 1, outcome }

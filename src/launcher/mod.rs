@@ -44,6 +44,12 @@ pub struct RunOptions {
     pub progress: bool,
     /// The `pushswarm` binary to start roles with; default this executable.
     pub exe: Option<PathBuf>,
+    /// The run's name (the `<run>` of its keys); default the scenario's name with this
+    /// process's id and the time.
+    pub run: Option<String>,
+    /// End the run when any role process fails, an agent included (the default is to
+    /// report a lost agent and go on without its robot).
+    pub fail_fast: bool,
 }
 
 /// A finished run.
@@ -107,7 +113,8 @@ fn run_name(name: &str) -> String {
 /// What a transport hands back to the outputs stage.
 struct Ran {
     recorder: Recorder,
-    /// Why the run could not be completed, if it could not.
+    /// Why the run could not be completed, if it could not (the outputs are written all
+    /// the same, with a failed summary when the coordinator wrote none).
     failure: Option<String>,
     /// Wall time from the first frame to the summary, s.
     wall_s: f64,
@@ -123,7 +130,7 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     if opts.scenario.canonicalize().ok() != scenario_copy.canonicalize().ok() {
         std::fs::copy(&opts.scenario, &scenario_copy).map_err(other("cannot copy the scenario"))?;
     }
-    let run = run_name(&sc.name);
+    let run = opts.run.clone().unwrap_or_else(|| run_name(&sc.name));
     let keys = Keys::new(&run)?;
     let recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
     let ran = match opts.transport {

@@ -8,11 +8,26 @@ use std::path::Path;
 
 /// Closes the recording and writes the outputs of a run that ended.
 pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<RunOutcome, LaunchError> {
+    let (frames, last_t) = (ran.recorder.frames, ran.recorder.last_frame_time_s);
     let (trajectories, summary, stats) = ran.recorder.finish().map_err(other("finishing run.mcap"))?;
-    if let Some(f) = ran.failure {
-        return Err(LaunchError::Other(format!("run {run} failed: {f}")));
-    }
-    let mut summary = summary.ok_or_else(|| LaunchError::Other("no summary".into()))?;
+    let mut summary = match (summary, ran.failure) {
+        // The coordinator's word on the task stands; a role that failed after it is
+        // only logged.
+        (Some(s), None) => s,
+        (Some(s), Some(f)) if s.success => {
+            tracing::warn!("run {run}: {f} (after the summary)");
+            s
+        }
+        (Some(mut s), Some(f)) => {
+            s.reason = format!("{}; {f}", s.reason);
+            s
+        }
+        (None, f) => {
+            let why = f.unwrap_or_else(|| "no summary".into());
+            eprintln!("run {run} failed: {why}");
+            failed_summary(sc, run, why, frames, last_t)
+        }
+    };
     summary.wall_time_s = ran.wall_s;
     summary.processes = ran.processes;
     if let Some(s) = &stats {
@@ -23,6 +38,27 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     std::fs::write(out.join("summary.json"), json).map_err(other("cannot write summary.json"))?;
     crate::plot::trajectories_svg(&out.join("trajectories.svg"), sc, &trajectories).map_err(other("plot"))?;
     Ok(RunOutcome { summary, out_dir: out.to_path_buf(), stats })
+}
+
+/// The summary the launcher writes when the coordinator wrote none (it was lost, or the
+/// run could not start): failed, with the reason and how far the run got.
+fn failed_summary(sc: &Scenario, run: &str, reason: String, frames: u64, last_t: f64) -> RunSummary {
+    RunSummary {
+        run: run.to_string(),
+        scenario: sc.name.clone(),
+        seed: sc.seed,
+        success: false,
+        reason,
+        sim_time_s: last_t,
+        wall_time_s: 0.0,
+        ticks: frames.saturating_sub(1),
+        robots: sc.robots.len() as u32,
+        processes: 0,
+        targets: Vec::new(),
+        metrics: Default::default(),
+        agent_events: Vec::new(),
+        rejected_by_reason: Default::default(),
+    }
 }
 
 /// A push task's final errors from the plant's true object pose, the coordinator's (from

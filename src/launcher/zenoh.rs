@@ -1,6 +1,12 @@
 //! A run over Zenoh: the run's router on loopback (or `--listen`), a recorder session,
 //! every role as an OS process of its own (or all in this process with `--in-process`),
 //! and the event loop that records, shows progress and waits for the summary.
+//!
+//! Faults (DESIGN.md §5): an agent that dies is reported and the run goes on without
+//! its robot (`--fail-fast` ends the run instead); an agent with a restart in the
+//! scenario's crash schedule is started again at once (it waits for its restart tick).
+//! The coordinator or the simulator going before the summary (its liveliness token
+//! gone, wherever it ran) ends the run as failed within [`LOSS_GRACE`].
 
 use super::{free_loopback_endpoint, other, LaunchError, Ran, RunOptions};
 use crate::bus;
@@ -16,7 +22,17 @@ use tokio::sync::mpsc;
 
 enum Event {
     Sample(String, Vec<u8>),
+    Alive(String, bool),
     RoleEnded(String, Result<(), String>),
+}
+
+/// How long the launcher waits for a summary after the coordinator or the simulator
+/// went (at a normal end the summary is already on its way).
+const LOSS_GRACE: Duration = Duration::from_secs(3);
+
+/// Restarts an agent has left by the scenario's crash schedule.
+fn scheduled_restarts(sc: &Scenario, robot: u32) -> usize {
+    sc.faults.crashes.iter().filter(|c| c.robot == robot && c.restart_s.is_some()).count()
 }
 
 fn role_args(keys_run: &str, endpoint: &str, zcfg: &Option<PathBuf>, realtime: bool) -> Vec<String> {
@@ -53,21 +69,26 @@ pub(super) async fn run(
     let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample)
         .await
         .map_err(other("recorder subscription"))?;
+    let _alive_sub = bus::forward_liveliness(&rec_session, keys.all_alive(), tx.clone(), Event::Alive)
+        .await
+        .map_err(other("liveliness subscription"))?;
 
     let n = sc.robots.len();
-    let processes;
+    let mut processes;
+    let exe = match &opts.exe {
+        Some(e) => e.clone(),
+        None => std::env::current_exe().map_err(other("cannot find the pushswarm executable"))?,
+    };
+    let common = role_args(run, &endpoint, &opts.zenoh_config, opts.realtime);
     if opts.in_process {
         processes = 1;
         spawn_in_process(sc, keys, &bus_opts, clock, &tx).await?;
     } else {
         processes = 3 + n as u32;
-        let exe = match &opts.exe {
-            Some(e) => e.clone(),
-            None => std::env::current_exe().map_err(other("cannot find the pushswarm executable"))?,
-        };
-        spawn_processes(&exe, run, &endpoint, opts, sc, scenario_copy, &tx)?;
+        spawn_processes(&exe, &common, sc, scenario_copy, &tx)?;
     }
-    drop(tx);
+    let mut restarts_left: Vec<usize> =
+        (0..n as u32).map(|r| if opts.in_process { 0 } else { scheduled_restarts(sc, r) }).collect();
 
     let bar = if opts.progress { ProgressBar::new(sc.time.max_ticks()) } else { ProgressBar::hidden() };
     bar.set_style(
@@ -85,10 +106,14 @@ pub(super) async fn run(
     let mut failure: Option<String> = None;
     let mut ended = 0usize;
     let mut all_ended_at: Option<Instant> = None;
-    // Coordinator, simulator and one agent per robot, in any layout.
-    let roles = 2 + n;
+    // Coordinator, simulator and one agent per robot, in any layout (and each restart).
+    let mut roles = 2 + n;
+    let mut lost: Option<(String, Instant)> = None;
     loop {
         let wait = match (summary_at, all_ended_at) {
+            (None, _) if lost.is_some() => {
+                tokio::time::Instant::from(lost.as_ref().map_or_else(Instant::now, |(_, t)| *t + LOSS_GRACE))
+            }
             // After the summary, wait for the simulator's report (its timing and the true
             // final poses): it follows at once, but a loaded machine (a test suite, a
             // campaign) can hold it for seconds; once every role has ended, briefly.
@@ -105,7 +130,9 @@ pub(super) async fn run(
             Ok(Some(ev)) => ev,
             Ok(None) => break,
             Err(_) => {
-                if summary_at.is_none() {
+                if let (None, Some((why, _))) = (summary_at, &lost) {
+                    failure = Some(why.clone());
+                } else if summary_at.is_none() {
                     failure = Some(if all_ended_at.is_some() {
                         "every role ended without a summary".into()
                     } else {
@@ -139,13 +166,38 @@ pub(super) async fn run(
                     break;
                 }
             }
+            Event::Alive(k, up) => {
+                let t = recorder.last_frame_time_s;
+                match keys.parse_alive(&k) {
+                    Some((role @ ("coordinator" | "simulator"), _))
+                        if !up && first_frame.is_some() && summary_at.is_none() && lost.is_none() =>
+                    {
+                        lost = Some((format!("{role} lost at t = {t:.2} s"), Instant::now()));
+                    }
+                    Some(("agent", id)) if first_frame.is_some() && summary_at.is_none() => {
+                        bar.println(format!("agent {id} {} at t = {t:.2} s", if up { "up" } else { "lost" }));
+                    }
+                    _ => {}
+                }
+            }
             Event::RoleEnded(name, r) => {
                 ended += 1;
-                if let Err(e) = r {
-                    if summary_at.is_none() {
+                let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
+                match (r, agent) {
+                    (Err(e), Some(id)) if summary_at.is_none() && !opts.fail_fast => {
+                        bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
+                        if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
+                            *left -= 1;
+                            spawn_agent(&exe, &common, id, &tx)?;
+                            roles += 1;
+                            processes += 1;
+                        }
+                    }
+                    (Err(e), _) if summary_at.is_none() => {
                         failure = Some(format!("{name} failed: {e}"));
                         break;
                     }
+                    _ => {}
                 }
                 if ended == roles {
                     all_ended_at = Some(Instant::now());
@@ -164,52 +216,58 @@ pub(super) async fn run(
     Ok(Ran { recorder, failure, wall_s, processes })
 }
 
+/// Starts one role process, reporting its end into `tx`.
+fn spawn_role(
+    exe: &Path,
+    name: String,
+    args: Vec<String>,
+    tx: &mpsc::UnboundedSender<Event>,
+) -> Result<(), LaunchError> {
+    let mut child = tokio::process::Command::new(exe)
+        .args(&args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        // Fewer Zenoh threads per process: 20 processes share 2 cores.
+        .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
+        .kill_on_drop(true)
+        .spawn()
+        .map_err(other(&format!("cannot start {name}")))?;
+    let tx = tx.clone();
+    tokio::spawn(async move {
+        let r = match child.wait().await {
+            Ok(s) if s.success() => Ok(()),
+            Ok(s) => Err(format!("exited with {s}")),
+            Err(e) => Err(e.to_string()),
+        };
+        let _ = tx.send(Event::RoleEnded(name, r));
+    });
+    Ok(())
+}
+
+fn spawn_agent(exe: &Path, common: &[String], id: u32, tx: &mpsc::UnboundedSender<Event>) -> Result<(), LaunchError> {
+    let mut args = vec!["agent".into(), "--id".into(), id.to_string()];
+    args.extend(common.iter().cloned());
+    spawn_role(exe, format!("agent {id}"), args, tx)
+}
+
 /// One OS process per role, each reporting its end into `tx`.
 fn spawn_processes(
     exe: &Path,
-    run: &str,
-    endpoint: &str,
-    opts: &RunOptions,
+    common: &[String],
     sc: &Scenario,
     scenario_copy: &Path,
     tx: &mpsc::UnboundedSender<Event>,
 ) -> Result<(), LaunchError> {
-    let common = role_args(run, endpoint, &opts.zenoh_config, opts.realtime);
     let seed = sc.seed.to_string();
     let file = scenario_copy.display().to_string();
-    let mut specs: Vec<(String, Vec<String>)> = vec![
-        (
-            "coordinator".into(),
-            ["coordinator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect(),
-        ),
-        (
-            "simulator".into(),
-            ["simulator", "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect(),
-        ),
-    ];
-    for i in 0..sc.robots.len() {
-        specs.push((format!("agent {i}"), vec!["agent".into(), "--id".into(), i.to_string()]));
-    }
-    for (name, mut args) in specs {
+    for role in ["coordinator", "simulator"] {
+        let mut args: Vec<String> =
+            [role, "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect();
         args.extend(common.iter().cloned());
-        let mut child = tokio::process::Command::new(exe)
-            .args(&args)
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
-            // Fewer Zenoh threads per process: 20 processes share 2 cores.
-            .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
-            .kill_on_drop(true)
-            .spawn()
-            .map_err(other(&format!("cannot start {name}")))?;
-        let tx = tx.clone();
-        tokio::spawn(async move {
-            let r = match child.wait().await {
-                Ok(s) if s.success() => Ok(()),
-                Ok(s) => Err(format!("exited with {s}")),
-                Err(e) => Err(e.to_string()),
-            };
-            let _ = tx.send(Event::RoleEnded(name, r));
-        });
+        spawn_role(exe, role.to_string(), args, tx)?;
+    }
+    for i in 0..sc.robots.len() as u32 {
+        spawn_agent(exe, common, i, tx)?;
     }
     Ok(())
 }
@@ -239,14 +297,26 @@ async fn spawn_in_process(
         )
     });
     for i in 0..sc.robots.len() as u32 {
-        let s = bus::client(bus_opts).await.map_err(other("agent session"))?;
-        let (k, t) = (keys.clone(), tx.clone());
+        let (k, t, o, mut restarts) = (keys.clone(), tx.clone(), bus_opts.clone(), scheduled_restarts(sc, i));
         tokio::spawn(async move {
-            report(
-                &t,
-                format!("agent {i}"),
-                agent_node::run(s, k, i, clock).await.map(|_| ()).map_err(|e| e.to_string()),
-            )
+            // A crash by the schedule ends this session (its token goes); a restart is a
+            // fresh agent on a fresh session.
+            let r = loop {
+                let s = match bus::client(&o).await {
+                    Ok(s) => s,
+                    Err(e) => break Err(format!("agent session: {e}")),
+                };
+                match agent_node::run(s, k.clone(), i, clock).await {
+                    Ok((agent_node::End::Summary, _)) => break Ok(()),
+                    Ok((agent_node::End::Crashed { .. }, _)) if restarts > 0 => restarts -= 1,
+                    Ok((agent_node::End::Crashed { time_s }, _)) => {
+                        break Err(format!("scheduled crash at t = {time_s:.2} s"))
+                    }
+                    Ok((agent_node::End::Lost(why) | agent_node::End::Failed(why), _)) => break Err(why),
+                    Err(e) => break Err(e.to_string()),
+                }
+            };
+            report(&t, format!("agent {i}"), r)
         });
     }
     Ok(())

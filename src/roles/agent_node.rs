@@ -8,65 +8,102 @@
 //! for seconds in one tick (single-robot pushing plans inside a step): its frames go to
 //! a worker thread, so that Zenoh's own threads never block (a blocked callback let
 //! sessions' transports close while a plan was computed).
+//!
+//! Joining: the agent subscribes, then asks the coordinator for the task in force and
+//! the newest density (`state`), then declares its liveliness token; the simulator waits
+//! for it from the next frame on, so an agent started late or restarted is answering
+//! within a tick of its token. It ends on the run's summary, on its scheduled crash
+//! (`[faults]`), or when the coordinator or the simulator goes without a summary.
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
-use agent::inbox::Inbox;
+use agent::inbox::{Arrival, Inbox};
 use agent::{Agent, Answer};
 use protocol::keys::Keys;
-use protocol::{encode, Density, RejectCounter, RunSummary, Task, WorldFrame};
+use protocol::{encode, Density, RejectCounter, RunSummary, Task, TaskState, WorldFrame};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::mpsc::UnboundedSender;
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
+/// How long an agent waits for the summary after the coordinator or the simulator went
+/// (at a run's normal end the summary is already on its way).
+const LOSS_GRACE: Duration = Duration::from_secs(2);
+
+/// Why an agent's run ended.
+#[derive(Debug)]
+pub enum End {
+    /// The run's summary came.
+    Summary,
+    /// The scenario's crash schedule stopped this agent at `time_s`.
+    Crashed {
+        time_s: f64,
+    },
+    /// A role the run needs went.
+    Lost(String),
+    Failed(String),
+}
+
 struct State {
     agent: Arc<Mutex<Agent>>,
-    /// The worker thread for slow steps, fed (frame, task, rejected count).
-    slow: std::sync::mpsc::Sender<(WorldFrame, Task, u64)>,
+    /// The worker thread for slow steps, fed frame and task.
+    slow: std::sync::mpsc::Sender<(WorldFrame, Task)>,
     inbox: Inbox,
     answered: u64,
     cmd: Publisher<'static>,
     status: Publisher<'static>,
-    rejects: RejectCounter,
-    error: Option<String>,
+    rejects: Arc<RejectCounter>,
+    done: UnboundedSender<End>,
 }
 
 impl State {
     fn on_frame(&mut self, key: &str, bytes: &[u8]) {
-        if let Some(f) = self.rejects.decode::<WorldFrame>(key, bytes) {
-            self.inbox.frame(f);
-            self.act();
+        let Some(f) = self.rejects.decode::<WorldFrame>(key, bytes) else { return };
+        let t = f.time_s;
+        match self.inbox.frame(f) {
+            Ok(Arrival::Queued) => self.act(),
+            Ok(Arrival::Lost) => {}
+            Ok(Arrival::Down) => {
+                if self.inbox.has_answered() {
+                    let _ = self.done.send(End::Crashed { time_s: t });
+                }
+            }
+            Err(why) => self.rejects.reject(key, why),
         }
     }
 
     fn on_task(&mut self, key: &str, bytes: &[u8]) {
         if let Some(t) = self.rejects.decode::<Task>(key, bytes) {
-            self.inbox.task(t);
-            self.act();
+            match self.inbox.task(t) {
+                Ok(()) => self.act(),
+                Err(why) => self.rejects.reject(key, why),
+            }
         }
     }
 
     fn on_density(&mut self, key: &str, bytes: &[u8]) {
         if let Some(d) = self.rejects.decode::<Density>(key, bytes) {
-            self.inbox.density(d);
-            self.act();
+            match self.inbox.density(d) {
+                Ok(()) => self.act(),
+                Err(why) => self.rejects.reject(key, why),
+            }
         }
     }
 
     fn act(&mut self) {
-        let rejected = self.rejects.count();
         let Some(r) = self.inbox.take() else { return };
         if Agent::may_think_long(r.task) {
-            let job = (r.frame, r.task.clone(), rejected);
+            let job = (r.frame, r.task.clone());
             if self.slow.send(job).is_err() {
-                self.error.get_or_insert_with(|| "the agent's worker thread is gone".into());
+                let _ = self.done.send(End::Failed("the agent's worker thread is gone".into()));
             }
             return;
         }
         let answer = match self.agent.lock() {
-            Ok(mut a) => a.answer(&r.frame, r.task, r.density, rejected),
+            Ok(mut a) => a.answer(&r.frame, r.task, r.density, &self.rejects),
             Err(_) => {
-                self.error.get_or_insert_with(|| "agent poisoned".into());
+                let _ = self.done.send(End::Failed("agent poisoned".into()));
                 return;
             }
         };
@@ -80,13 +117,26 @@ impl State {
             r = self.status.put(encode(st)).wait();
         }
         if let Err(e) = r {
-            self.error.get_or_insert_with(|| format!("cannot publish: {e}"));
+            let _ = self.done.send(End::Failed(format!("cannot publish: {e}")));
         }
     }
 }
 
-/// Runs robot `id`'s agent until the run's summary arrives; returns the ticks it answered.
-pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, Error> {
+/// Asks the coordinator for the task in force and the newest density; `None` if it
+/// does not answer within a few seconds (the task heartbeat then brings the task).
+async fn fetch_state(s: &Session, keys: &Keys, rejects: &RejectCounter) -> Option<TaskState> {
+    let replies = s.get(keys.state()).timeout(Duration::from_secs(5)).await.ok()?;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            return rejects.decode::<TaskState>(&keys.state(), &sample.payload().to_bytes());
+        }
+    }
+    None
+}
+
+/// Runs robot `id`'s agent until the run ends for it; returns why, with the ticks it
+/// answered.
+pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, u64), Error> {
     let scenario = bus::fetch_scenario(&s, &keys.scenario(), STARTUP_PATIENCE).await?;
     if id as usize >= scenario.robots.len() {
         return Err(format!(
@@ -99,22 +149,24 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
     let mut agent = Agent::new(id, &scenario);
     agent.time_with(crate::wall_clock);
     let agent = Arc::new(Mutex::new(agent));
-    let (slow_tx, slow_rx) = std::sync::mpsc::channel::<(WorldFrame, Task, u64)>();
+    let rejects = Arc::new(RejectCounter::default());
+    let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel::<End>();
+    let (slow_tx, slow_rx) = std::sync::mpsc::channel::<(WorldFrame, Task)>();
     let state = Arc::new(Mutex::new(State {
         agent: agent.clone(),
         slow: slow_tx,
-        inbox: Inbox::new(clock),
+        inbox: Inbox::for_robot(clock, id, &scenario),
         answered: 0,
         cmd: bus::publisher(&s, keys.cmd(id)).await?,
         status: bus::publisher(&s, keys.status(id)).await?,
-        rejects: RejectCounter::default(),
-        error: None,
+        rejects: rejects.clone(),
+        done: done_tx.clone(),
     }));
-    let worker_state = state.clone();
+    let (worker_state, worker_rejects) = (state.clone(), rejects.clone());
     std::thread::Builder::new().name(format!("agent-{id}-worker")).spawn(move || {
-        while let Ok((f, t, rejected)) = slow_rx.recv() {
+        while let Ok((f, t)) = slow_rx.recv() {
             let answer = match agent.lock() {
-                Ok(mut a) => a.answer(&f, &t, None, rejected),
+                Ok(mut a) => a.answer(&f, &t, None, &worker_rejects),
                 Err(_) => break,
             };
             match worker_state.lock() {
@@ -123,31 +175,56 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<u64, E
             }
         }
     })?;
-    let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel::<()>();
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
     let _densities = bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?;
-    // Only a summary that decodes ends the agent.
-    let summary_state = state.clone();
+    // Only a summary of this run that decodes ends the agent.
+    let (summary_rejects, summary_done, run) = (rejects.clone(), done_tx.clone(), keys.run().to_string());
     let _summary = s
         .declare_subscriber(keys.summary())
         .callback(move |sample| {
             let key = sample.key_expr().as_str();
-            let ok = summary_state
-                .lock()
-                .ok()
-                .and_then(|g| g.rejects.decode::<RunSummary>(key, &sample.payload().to_bytes()))
-                .is_some();
-            if ok {
-                let _ = done_tx.send(());
+            if let Some(sm) = summary_rejects.decode::<RunSummary>(key, &sample.payload().to_bytes()) {
+                if sm.run == run {
+                    let _ = summary_done.send(End::Summary);
+                } else {
+                    summary_rejects.reject(key, protocol::Reject::OtherRun);
+                }
             }
         })
         .await?;
-    let _alive = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
-    done_rx.recv().await;
-    let g = state.lock().map_err(|_| "agent state poisoned")?;
-    match &g.error {
-        Some(e) => Err(e.clone().into()),
-        None => Ok(g.answered),
+    // The coordinator and the simulator: their going ends the run.
+    let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<(String, bool)>();
+    let _alive = bus::forward_liveliness(&s, keys.all_alive(), lost_tx, |k, up| (k, up)).await?;
+    if let Some(st) = fetch_state(&s, &keys, &rejects).await {
+        let mut g = state.lock().map_err(|_| "agent state poisoned")?;
+        let _ = g.inbox.task(st.task);
+        if let Some(d) = st.density {
+            let _ = g.inbox.density(d);
+        }
+    }
+    let _token = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
+
+    let mut lost: Option<(String, tokio::time::Instant)> = None;
+    let end = loop {
+        let grace = lost.as_ref().map(|(_, t)| *t);
+        tokio::select! {
+            e = done_rx.recv() => break e.unwrap_or(End::Failed("the agent's channel closed".into())),
+            Some((k, up)) = lost_rx.recv() => {
+                if let Some((role @ ("coordinator" | "simulator"), _)) = keys.parse_alive(&k) {
+                    if !up && lost.is_none() {
+                        lost = Some((format!("{role} lost"), tokio::time::Instant::now() + LOSS_GRACE));
+                    }
+                }
+            }
+            _ = async { tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)).await }, if grace.is_some() => {
+                break End::Lost(lost.take().map_or_else(String::new, |(why, _)| why));
+            }
+        }
+    };
+    let answered = state.lock().map_err(|_| "agent state poisoned")?.answered;
+    match end {
+        End::Failed(e) => Err(e.into()),
+        end => Ok((end, answered)),
     }
 }

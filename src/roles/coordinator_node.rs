@@ -1,12 +1,17 @@
-//! The `coordinator` role: serves the scenario, acknowledges each tick with the task
-//! version in force, publishes the task when it changes, judges completion and publishes
-//! the summary. Frames are handled in the subscriber's callback.
+//! The `coordinator` role: serves the scenario and the task state (for agents that join
+//! late), acknowledges each tick with the task version in force, publishes the task when
+//! it changes, judges completion and publishes the summary. Frames are handled in the
+//! subscriber's callback; every message goes into the core as bytes, and the core
+//! decodes, checks and counts.
+//!
+//! After the start, an agent's liveliness token going or coming back is a loss or a
+//! rejoin, listed in the summary; the simulator's going ends the run as failed.
 
 use super::STARTUP_PATIENCE;
 use crate::bus::{self, Error};
-use coordinator::Coordinator;
+use coordinator::{Coordinator, CoordinatorStep};
 use protocol::keys::Keys;
-use protocol::{encode, AgentStatus, RejectCounter, RunSummary, Scenario, WorldFrame};
+use protocol::{encode, Density, RunSummary, Scenario, TaskState};
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
@@ -14,24 +19,28 @@ use zenoh::{Session, Wait};
 
 struct State {
     c: Coordinator,
-    rejects: RejectCounter,
     task: Publisher<'static>,
     tick: Publisher<'static>,
     density: Publisher<'static>,
     summary: Publisher<'static>,
+    /// The newest density published (for the `state` queryable).
+    last_density: Option<Density>,
+    last_seq: u64,
     done: Option<tokio::sync::mpsc::UnboundedSender<Result<RunSummary, String>>>,
 }
 
 impl State {
     fn on_status(&mut self, key: &str, bytes: &[u8]) {
-        if let Some(status) = self.rejects.decode::<AgentStatus>(key, bytes) {
-            self.c.on_status(&status);
-        }
+        self.c.on_status(key, bytes);
     }
 
     fn on_frame(&mut self, key: &str, bytes: &[u8]) {
-        let Some(frame) = self.rejects.decode::<WorldFrame>(key, bytes) else { return };
-        let step = self.c.step(&frame);
+        if let Some(step) = self.c.on_frame(key, bytes) {
+            self.publish(step);
+        }
+    }
+
+    fn publish(&mut self, step: CoordinatorStep) {
         // Order matters: the summary before the ack, so the simulator stops on it; the
         // task before the ack, so agents hold it before the frame that needs it.
         let mut r = Ok(());
@@ -43,10 +52,16 @@ impl State {
         }
         if let Some(d) = &step.density {
             r = r.and(self.density.put(encode(d)).wait());
+            self.last_density = Some(d.clone());
         }
         r = r.and(self.tick.put(encode(&step.ack)).wait());
-        let outcome = match (r, step.summary) {
-            (Err(e), _) => Some(Err(format!("cannot publish: {e}"))),
+        self.last_seq = step.ack.seq;
+        self.finish(r.map_err(|e| format!("cannot publish: {e}")), step.summary);
+    }
+
+    fn finish(&mut self, r: Result<(), String>, summary: Option<RunSummary>) {
+        let outcome = match (r, summary) {
+            (Err(e), _) => Some(Err(e)),
             (Ok(()), Some(s)) => Some(Ok(s)),
             (Ok(()), None) => None,
         };
@@ -55,6 +70,10 @@ impl State {
                 let _ = tx.send(o);
             }
         }
+    }
+
+    fn task_state(&self) -> TaskState {
+        TaskState { task: self.c.task(self.last_seq), density: self.last_density.clone() }
     }
 }
 
@@ -72,14 +91,27 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         .await?;
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();
     let state = Arc::new(Mutex::new(State {
-        c: Coordinator::new(scenario),
-        rejects: RejectCounter::default(),
+        c: Coordinator::new(scenario).with_run(keys.run()),
         task: bus::publisher(&s, keys.task()).await?,
         tick: bus::publisher(&s, keys.tick()).await?,
         density: bus::publisher(&s, keys.density()).await?,
         summary: bus::publisher(&s, keys.summary()).await?,
+        last_density: None,
+        last_seq: 0,
         done: Some(done_tx),
     }));
+    let st = state.clone();
+    let _serve_state = s
+        .declare_queryable(keys.state())
+        .callback(move |q| {
+            let reply = st.lock().map(|g| encode(&g.task_state()));
+            if let Ok(bytes) = reply {
+                if let Err(e) = q.reply(q.key_expr().clone(), bytes).wait() {
+                    tracing::warn!("cannot answer a state query: {e}");
+                }
+            }
+        })
+        .await?;
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let _statuses = bus::dispatch(&s, keys.all_statuses(), state.clone(), State::on_status).await?;
     let (tx, mut alive) = tokio::sync::mpsc::unbounded_channel();
@@ -115,16 +147,38 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         }
     }
     {
-        let g = state.lock().map_err(|_| "coordinator state poisoned")?;
+        let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
         g.task.put(encode(&g.c.initial_task())).wait()?;
         if let Some(d) = g.c.initial_density() {
             g.density.put(encode(&d)).wait()?;
+            g.last_density = Some(d);
         }
         g.tick.put(encode(&g.c.initial_ack())).wait()?;
     }
-    match done_rx.recv().await {
-        Some(Ok(summary)) => Ok(summary),
-        Some(Err(e)) => Err(e.into()),
-        None => Err("bus closed before the run ended".into()),
+    loop {
+        tokio::select! {
+            r = done_rx.recv() => return match r {
+                Some(Ok(summary)) => Ok(summary),
+                Some(Err(e)) => Err(e.into()),
+                None => Err("bus closed before the run ended".into()),
+            },
+            Some((k, up)) = alive.recv() => {
+                let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
+                match keys.parse_alive(&k) {
+                    Some(("agent", id)) => {
+                        if let Ok(id) = id.parse::<u32>() {
+                            g.c.on_agent(id, up);
+                        }
+                    }
+                    Some(("simulator", _)) if !up => {
+                        if let Some(s) = g.c.simulator_lost() {
+                            let r = g.summary.put(encode(&s)).wait().map_err(|e| format!("cannot publish: {e}"));
+                            g.finish(r, Some(s));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
     }
 }

@@ -94,6 +94,19 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
     let mut step_ms = Vec::with_capacity(rtt.capacity());
     let t0 = Instant::now();
     loop {
+        // A restart by the crash schedule: the fresh agent is waited for before the
+        // frame it answers first goes out.
+        let restart_deadline = tokio::time::Instant::now() + STARTUP_PATIENCE;
+        loop {
+            let awaiting = shared.lock().map_err(|_| "poisoned")?.sim.awaiting();
+            if awaiting.is_empty() || clock == Clock::Realtime {
+                break;
+            }
+            if tokio::time::timeout_at(restart_deadline, wake.notified()).await.is_err() {
+                tracing::warn!("agents {awaiting:?} did not restart as scheduled; their robots hold still");
+                break;
+            }
+        }
         let (k, frame) = {
             let mut g = shared.lock().map_err(|_| "poisoned")?;
             let now = g.now();
@@ -108,6 +121,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
                     if g.sim.summary().is_some() {
                         break;
                     }
+                    if let Some(why) = g.sim.lost() {
+                        return Err(why.into());
+                    }
                     if let Gate::Step { .. } = g.sim.gate(now) {
                         if let Some(r) = g.sim.apply(now) {
                             rtt.push(r * 1e3);
@@ -120,6 +136,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
             Clock::Realtime => {
                 tokio::time::sleep_until((t0 + tick_len * (k as u32 + 1)).into()).await;
                 let mut g = shared.lock().map_err(|_| "poisoned")?;
+                if let Some(why) = g.sim.lost() {
+                    return Err(why.into());
+                }
                 let now = g.now();
                 g.sim.apply(now);
             }

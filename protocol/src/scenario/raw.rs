@@ -43,6 +43,8 @@ pub struct RawScenario {
     pub controller: Option<Spanned<ControllerSpec>>,
     #[schemars(with = "Option<NoiseSpec>")]
     pub noise: Option<Spanned<NoiseSpec>>,
+    #[schemars(with = "Option<FaultsSpec>")]
+    pub faults: Option<Spanned<FaultsSpec>>,
 }
 
 /// One `[[robots]]` entry.

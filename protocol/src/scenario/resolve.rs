@@ -89,6 +89,7 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
     let task = task(cx, raw.task, &w)?;
     let controller = controller(cx, raw.controller)?;
     let noise = noise(cx, raw.noise)?;
+    let faults = faults(cx, raw.faults, robots.len())?;
     Ok(Scenario {
         name: raw.name,
         description: raw.description,
@@ -102,6 +103,7 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
         task,
         controller,
         noise,
+        faults,
     })
 }
 
@@ -529,4 +531,37 @@ fn noise(cx: &Ctx, n: Option<Spanned<NoiseSpec>>) -> Result<NoiseSpec> {
     non_negative(cx, &nsp, "noise.pose_std_rad", noise.pose_std_rad)?;
 
     Ok(noise)
+}
+
+/// `[faults]`: probabilities in [0, 1), a bounded delay, crashes of robots the scenario
+/// has, at times within a run's bound, each restart after its crash.
+fn faults(cx: &Ctx, f: Option<Spanned<FaultsSpec>>, robots: usize) -> Result<FaultsSpec> {
+    let (sp, f) = split(f);
+    for (field, p) in [("faults.drop_commands", f.drop_commands), ("faults.drop_frames", f.drop_frames)] {
+        if !(0.0..1.0).contains(&p) {
+            return cx.err(Some(sp.clone()), field, format!("must be a probability in [0, 1), got {p}"));
+        }
+    }
+    if f.command_delay_ticks > MAX_DELAY_TICKS {
+        return cx.err(Some(sp.clone()), "faults.command_delay_ticks", format!("must be at most {MAX_DELAY_TICKS}"));
+    }
+    for (i, c) in f.crashes.iter().enumerate() {
+        let field = |name: &str| format!("faults.crash[{i}].{name}");
+        if c.robot as usize >= robots {
+            return cx.err(Some(sp.clone()), field("robot"), format!("the scenario has {robots} robots"));
+        }
+        if !(c.at_s.is_finite() && c.at_s >= 0.0 && c.at_s <= MAX_LIMIT_S) {
+            return cx.err(Some(sp.clone()), field("at_s"), format!("must be in [0, {MAX_LIMIT_S}] s, got {}", c.at_s));
+        }
+        if let Some(r) = c.restart_s {
+            if !(r.is_finite() && r > c.at_s && r <= MAX_LIMIT_S) {
+                return cx.err(
+                    Some(sp.clone()),
+                    field("restart_s"),
+                    format!("must be after at_s and at most {MAX_LIMIT_S} s, got {r}"),
+                );
+            }
+        }
+    }
+    Ok(f)
 }
