@@ -193,9 +193,15 @@ pub(super) async fn run(
                             processes += 1;
                         }
                     }
-                    (Err(e), _) if summary_at.is_none() => {
+                    (Err(e), _) if summary_at.is_none() && opts.fail_fast => {
                         failure = Some(format!("{name} failed: {e}"));
                         break;
+                    }
+                    // The coordinator or the simulator: the run ends, after a grace for
+                    // the summary the coordinator may still send (the simulator lost).
+                    (Err(e), None) if summary_at.is_none() => {
+                        let t = recorder.last_frame_time_s;
+                        lost.get_or_insert_with(|| (format!("{name} lost at t = {t:.2} s ({e})"), Instant::now()));
                     }
                     _ => {}
                 }
