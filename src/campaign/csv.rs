@@ -2,7 +2,7 @@
 //! so the same campaign gives the same file over any transport; timing.csv holds the
 //! wall-clock figures of the same runs (wall time, planning and MPC solve times).
 
-use super::{metric, Row};
+use super::{metric, Row, RunOutcome};
 use std::fmt::Write;
 use std::path::Path;
 
@@ -27,11 +27,24 @@ fn write(path: &Path, s: String) -> Result<(), String> {
     std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-/// results.csv: one row per run; an error row keeps the columns.
+/// The fault-free run a run compares with: a scenario named `<base>+<variant>` (a fault
+/// variant, as under `scenarios/faults/`) against scenario `<base>` of the same seed.
+fn baseline<'a>(rows: &'a [Row], r: &Row) -> Option<&'a RunOutcome> {
+    let (base, _) = r.scenario.split_once('+')?;
+    rows.iter().find(|b| b.scenario == base && b.seed == r.seed).and_then(|b| b.outcome.as_ref().ok())
+}
+
+/// results.csv: one row per run; an error row keeps the columns. A campaign with fault
+/// variants (`<base>+<variant>`) also gets `baseline_time_s` and `time_ratio`: the
+/// fault-free run's total time and this run's over it.
 pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
     let targets =
         rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
+    let variants = rows.iter().any(|r| r.scenario.contains('+'));
     let mut s = String::from("scenario,seed,success,reason,sim_time_s,total_time_s,delta_s");
+    if variants {
+        s += ",baseline_time_s,time_ratio";
+    }
     for k in CONSENSUS_COLUMNS.iter().chain(&PUSH_COLUMNS) {
         let _ = write!(s, ",{k}");
     }
@@ -54,6 +67,11 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
                     opt(metric(o, "total_time_s"), 3),
                     opt(metric(o, "delta_s"), 3),
                 );
+                if variants {
+                    let base = baseline(rows, r).and_then(|b| metric(b, "total_time_s"));
+                    let ratio = base.zip(metric(o, "total_time_s")).map(|(b, t)| t / b);
+                    let _ = write!(s, ",{},{}", opt(base, 3), opt(ratio, 3));
+                }
                 for k in CONSENSUS_COLUMNS {
                     let _ = write!(s, ",{}", opt(metric(o, k), 3));
                 }
@@ -66,6 +84,9 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
             }
             Err(e) => {
                 let _ = write!(s, "{},{},false,\"error: {}\",,,", r.scenario, r.seed, e.replace('"', "'"));
+                if variants {
+                    s += ",,";
+                }
                 s += &",".repeat(CONSENSUS_COLUMNS.len() + PUSH_COLUMNS.len() + targets);
             }
         }

@@ -1,0 +1,262 @@
+//! Access (DESIGN.md §5, issue 13): the lab configurations under `config/` run as they
+//! are, with certificates made at test time by a CA of the test's own (rcgen):
+//!
+//! - an authorised run (router, coordinator, simulator and agents each with its own lab
+//!   certificate, over TLS with access control) goes end to end;
+//! - a session without a certificate, or with one of another CA, cannot connect;
+//! - a lab session that is not agent 3 cannot make robot 3 move: its commands never
+//!   reach the simulator, while agent 3's do;
+//! - a password-protected router admits the right password only.
+
+mod common;
+
+use common::scenario;
+use rcgen::{
+    BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_pushswarm");
+
+fn ca(cn: &str) -> (String, Issuer<'static, KeyPair>) {
+    let mut p = CertificateParams::new(Vec::<String>::new()).unwrap();
+    p.distinguished_name.push(DnType::CommonName, cn);
+    p.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    p.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign, KeyUsagePurpose::DigitalSignature];
+    let key = KeyPair::generate().unwrap();
+    let pem = p.self_signed(&key).unwrap().pem();
+    (pem, Issuer::new(p, key))
+}
+
+/// A certificate of common name `cn` for 127.0.0.1 / localhost, server and client use.
+fn leaf(ca: &Issuer<'_, KeyPair>, cn: &str, dir: &Path) {
+    let mut p = CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()]).unwrap();
+    p.distinguished_name.push(DnType::CommonName, cn);
+    p.is_ca = IsCa::NoCa;
+    p.key_usages = vec![KeyUsagePurpose::DigitalSignature];
+    p.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
+    let key = KeyPair::generate().unwrap();
+    let cert = p.signed_by(&key, ca).unwrap();
+    std::fs::write(dir.join(format!("{cn}.pem")), cert.pem()).unwrap();
+    std::fs::write(dir.join(format!("{cn}.key")), key.serialize_pem()).unwrap();
+}
+
+/// The lab: certificates of the lab's CA for the router and `roles`, and one of another
+/// CA ("stranger"); configs from `config/` pointed at them. Returns the folder.
+fn lab(tmp: &Path, roles: &[&str]) -> PathBuf {
+    let certs = tmp.join("certs");
+    std::fs::create_dir_all(&certs).unwrap();
+    let (ca_pem, issuer) = ca("pushswarm lab CA");
+    std::fs::write(certs.join("ca.pem"), ca_pem).unwrap();
+    leaf(&issuer, "router", &certs);
+    for r in roles {
+        leaf(&issuer, r, &certs);
+    }
+    let (_, other) = ca("another CA");
+    leaf(&other, "stranger", &certs);
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+    let at = |s: String| s.replace("\"certs/", &format!("\"{}/", certs.display()));
+    std::fs::write(tmp.join("router.json5"), at(std::fs::read_to_string(repo.join("lab-router.json5")).unwrap()))
+        .unwrap();
+    let client = at(std::fs::read_to_string(repo.join("lab-client.json5")).unwrap());
+    for r in roles.iter().chain(&["stranger"]) {
+        std::fs::write(tmp.join(format!("{r}.json5")), client.replace("ROLE", r)).unwrap();
+    }
+    tmp.to_path_buf()
+}
+
+fn tls_endpoint() -> String {
+    let plain = pushswarm::launcher::free_loopback_endpoint().unwrap();
+    plain.replace("tcp/", "tls/")
+}
+
+/// A role process; killed when the guard drops.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn router(endpoint: &str, config: &Path) -> Proc {
+    let p =
+        Proc(Command::new(EXE).args(["router", "--listen", endpoint, "--zenoh-config"]).arg(config).spawn().unwrap());
+    std::thread::sleep(Duration::from_millis(500));
+    p
+}
+
+async fn session(endpoint: &str, config: Option<&Path>) -> Result<zenoh::Session, pushswarm::bus::Error> {
+    let opts = pushswarm::session::BusOptions {
+        endpoints: vec![endpoint.to_string()],
+        config_file: config.map(Path::to_path_buf),
+    };
+    pushswarm::bus::client(&opts).await
+}
+
+/// Opens a session, retrying while the router comes up.
+async fn session_retrying(endpoint: &str, config: &Path) -> zenoh::Session {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        match session(endpoint, Some(config)).await {
+            Ok(s) => return s,
+            Err(e) if Instant::now() > deadline => panic!("no session at {endpoint}: {e}"),
+            Err(_) => tokio::time::sleep(Duration::from_millis(200)).await,
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut roles = vec!["simulator".to_string(), "coordinator".into(), "recorder".into()];
+    roles.extend((0..8).map(|i| format!("agent-{i}")));
+    let refs: Vec<&str> = roles.iter().map(String::as_str).collect();
+    let dir = lab(tmp.path(), &refs);
+    let ep = tls_endpoint();
+    let _router = router(&ep, &dir.join("router.json5"));
+    let watch = session_retrying(&ep, &dir.join("recorder.json5")).await;
+    let summaries = watch.declare_subscriber("pushswarm/lab-1/summary").await.unwrap();
+
+    let sc = scenario("goto-8.toml");
+    let role = |args: &[&str], cfg: &str| {
+        let mut c = Command::new(EXE);
+        c.args(args).args(["--run", "lab-1", "--connect", &ep, "--zenoh-config"]).arg(dir.join(format!("{cfg}.json5")));
+        Proc(c.spawn().unwrap())
+    };
+    let file = sc.display().to_string();
+    let mut procs = vec![
+        role(&["coordinator", "--scenario", &file], "coordinator"),
+        role(&["simulator", "--scenario", &file], "simulator"),
+    ];
+    for i in 0..8 {
+        procs.push(role(&["agent", "--id", &i.to_string()], &format!("agent-{i}")));
+    }
+    let sample = tokio::time::timeout(Duration::from_secs(120), summaries.recv_async())
+        .await
+        .expect("a summary within 2 min")
+        .unwrap();
+    let s: protocol::RunSummary = protocol::decode(&sample.payload().to_bytes()).unwrap();
+    assert!(s.success, "{s:?}");
+    assert_eq!(s.robots, 8);
+    // Every role ends on its own, successfully.
+    for p in &mut procs {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let status = loop {
+            if let Some(st) = p.0.try_wait().unwrap() {
+                break st;
+            }
+            assert!(Instant::now() < deadline, "a role did not end");
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        assert!(status.success(), "{status}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_without_a_lab_certificate_cannot_connect() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = lab(tmp.path(), &["agent-3"]);
+    let ep = tls_endpoint();
+    let _router = router(&ep, &dir.join("router.json5"));
+    // The lab's certificate connects (the router is up) ...
+    let ok = session_retrying(&ep, &dir.join("agent-3.json5")).await;
+    drop(ok);
+    // ... none, or one of another CA, does not.
+    let t0 = Instant::now();
+    assert!(session(&ep, None).await.is_err(), "no TLS at all");
+    let ca_only = tmp.path().join("ca-only.json5");
+    std::fs::write(
+        &ca_only,
+        format!(
+            "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}",
+            dir.join("certs/ca.pem").display()
+        ),
+    )
+    .unwrap();
+    assert!(session(&ep, Some(&ca_only)).await.is_err(), "TLS without a client certificate");
+    assert!(session(&ep, Some(&dir.join("stranger.json5"))).await.is_err(), "a certificate of another CA");
+    assert!(t0.elapsed() < Duration::from_secs(10), "refused at once, not after retries");
+}
+
+/// Whether `listener` hears anything on `key` within `wait`.
+async fn hears(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    wait: Duration,
+) -> Vec<Vec<u8>> {
+    let mut got = Vec::new();
+    let deadline = tokio::time::Instant::now() + wait;
+    while let Ok(Ok(s)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
+        got.push(s.payload().to_bytes().into_owned());
+    }
+    got
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_agent_3_moves_robot_3() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = lab(tmp.path(), &["simulator", "agent-3", "agent-4", "coordinator"]);
+    let ep = tls_endpoint();
+    let _router = router(&ep, &dir.join("router.json5"));
+    // The simulator's session listens for robot 3's commands, as the simulator does.
+    let sim = session_retrying(&ep, &dir.join("simulator.json5")).await;
+    let cmds = sim.declare_subscriber("pushswarm/lab-1/robot/*/cmd").await.unwrap();
+    let frames = sim.declare_subscriber("pushswarm/lab-1/task").await.unwrap();
+    let agent3 = session_retrying(&ep, &dir.join("agent-3.json5")).await;
+    let agent4 = session_retrying(&ep, &dir.join("agent-4.json5")).await;
+    let coordinator = session_retrying(&ep, &dir.join("coordinator.json5")).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let cmd = |robot: u32, left: f64| {
+        protocol::encode(&protocol::WheelCommand {
+            seq: 7,
+            time_s: 0.35,
+            robot,
+            left_rad_s: left,
+            right_rad_s: left,
+            beacon: None,
+            phase: None,
+            failure: None,
+        })
+    };
+    // Another lab agent, on robot 3's key and on its own; and on the task.
+    agent4.put("pushswarm/lab-1/robot/3/cmd", cmd(3, 6.0)).await.unwrap();
+    agent4.put("pushswarm/lab-1/task", b"{}".to_vec()).await.unwrap();
+    agent4.put("pushswarm/lab-1/robot/4/cmd", cmd(4, 4.0)).await.unwrap();
+    // Agent 3 on its own key, and on robot 4's.
+    agent3.put("pushswarm/lab-1/robot/3/cmd", cmd(3, 3.0)).await.unwrap();
+    agent3.put("pushswarm/lab-1/robot/4/cmd", cmd(4, 5.0)).await.unwrap();
+    coordinator.put("pushswarm/lab-1/task", b"{\"from\": \"coordinator\"}".to_vec()).await.unwrap();
+    let heard: Vec<protocol::WheelCommand> =
+        hears(&cmds, Duration::from_secs(2)).await.iter().map(|b| protocol::decode(b).unwrap()).collect();
+    // Two sessions' messages arrive in either order.
+    let mut pairs: Vec<(u32, f64)> = heard.iter().map(|c| (c.robot, c.left_rad_s)).collect();
+    pairs.sort_by_key(|p| p.0);
+    assert_eq!(pairs, vec![(3, 3.0), (4, 4.0)], "each agent moves its own robot only");
+    let tasks = hears(&frames, Duration::from_millis(500)).await;
+    assert_eq!(tasks, vec![b"{\"from\": \"coordinator\"}".to_vec()], "only the coordinator publishes the task");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_password_router_admits_the_right_password_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+    let users = tmp.path().join("users.txt");
+    std::fs::copy(repo.join("users.txt"), &users).unwrap();
+    let router_cfg = tmp.path().join("router.json5");
+    let text = std::fs::read_to_string(repo.join("password-router.json5")).unwrap();
+    std::fs::write(&router_cfg, text.replace("\"config/users.txt\"", &format!("{:?}", users.display().to_string())))
+        .unwrap();
+    let ep = pushswarm::launcher::free_loopback_endpoint().unwrap();
+    let _router = router(&ep, &router_cfg);
+    let right = repo.join("password-client.json5");
+    let s = session_retrying(&ep, &right).await;
+    drop(s);
+    let wrong = tmp.path().join("wrong.json5");
+    let text = std::fs::read_to_string(&right).unwrap();
+    std::fs::write(&wrong, text.replace("change-me", "guess")).unwrap();
+    assert!(session(&ep, Some(&wrong)).await.is_err(), "a wrong password");
+    assert!(session(&ep, None).await.is_err(), "no password");
+}
