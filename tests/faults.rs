@@ -184,8 +184,10 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
         (key("robot/99/status"), status(99)),
         (key("summary"), json(summary)),
     ]);
+    // Sent as the run's own traffic is (never dropped under load), so that every stray
+    // reaches every subscriber and the counts are exact.
     for (k, b) in &strays {
-        s.put(k, b.clone()).await.unwrap();
+        s.put(k, b.clone()).congestion_control(zenoh::qos::CongestionControl::Block).await.unwrap();
     }
     let o = launched.await.unwrap().unwrap();
     assert!(o.summary.success, "{:?}", o.summary);

@@ -229,9 +229,13 @@ impl Simulator {
         }
     }
 
-    /// Why the run cannot go on: the coordinator went after the start.
+    /// Why the run cannot go on: the coordinator went after the start and before its
+    /// summary (after the summary its going is the run's normal end).
     pub fn lost(&self) -> Option<String> {
-        self.coordinator_lost_at.map(|t| format!("coordinator lost at t = {t:.2} s"))
+        match self.summary {
+            Some(_) => None,
+            None => self.coordinator_lost_at.map(|t| format!("coordinator lost at t = {t:.2} s")),
+        }
     }
 
     /// Lockstep: robots whose agent restarts at the current tick by the crash schedule

@@ -19,6 +19,9 @@ use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 use zenoh::Session;
 
+/// How long the simulator goes on waiting for a summary once the coordinator went.
+const LOSS_GRACE: Duration = Duration::from_secs(1);
+
 /// The core and the shell's clock origin, shared with the callbacks.
 struct Shared {
     sim: Simulator,
@@ -93,6 +96,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
     let mut rtt = Vec::with_capacity(max_ticks.min(1 << 20) as usize);
     let mut step_ms = Vec::with_capacity(rtt.capacity());
     let t0 = Instant::now();
+    let mut lost_since: Option<Instant> = None;
     loop {
         // A restart by the crash schedule: the fresh agent is waited for before the
         // frame it answers first goes out.
@@ -122,7 +126,10 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
                         break;
                     }
                     if let Some(why) = g.sim.lost() {
-                        return Err(why.into());
+                        // The summary may be a moment behind the coordinator's token.
+                        if lost_since.get_or_insert_with(Instant::now).elapsed() >= LOSS_GRACE {
+                            return Err(why.into());
+                        }
                     }
                     if let Gate::Step { .. } = g.sim.gate(now) {
                         if let Some(r) = g.sim.apply(now) {
@@ -137,7 +144,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
                 tokio::time::sleep_until((t0 + tick_len * (k as u32 + 1)).into()).await;
                 let mut g = shared.lock().map_err(|_| "poisoned")?;
                 if let Some(why) = g.sim.lost() {
-                    return Err(why.into());
+                    if lost_since.get_or_insert_with(Instant::now).elapsed() >= LOSS_GRACE {
+                        return Err(why.into());
+                    }
                 }
                 let now = g.now();
                 g.sim.apply(now);

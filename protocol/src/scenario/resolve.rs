@@ -15,6 +15,9 @@ use toml::Spanned;
 type Result<T> = std::result::Result<T, ScenarioError>;
 
 fn positive(cx: &Ctx, span: &Range<usize>, field: &str, v: f64) -> Result<()> {
+    if v > MAX_MAGNITUDE {
+        return cx.err(Some(span.clone()), field, format!("must be at most {MAX_MAGNITUDE:e}, got {v}"));
+    }
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -32,6 +35,9 @@ fn within(cx: &Ctx, span: &Range<usize>, field: &str, v: f64, lo: f64, hi: f64) 
 }
 
 fn non_negative(cx: &Ctx, span: &Range<usize>, field: &str, v: f64) -> Result<()> {
+    if v > MAX_MAGNITUDE {
+        return cx.err(Some(span.clone()), field, format!("must be at most {MAX_MAGNITUDE:e}, got {v}"));
+    }
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
@@ -87,7 +93,22 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
     };
     layout(cx, &w)?;
     let task = task(cx, raw.task, &w)?;
-    let controller = controller(cx, raw.controller)?;
+    let (csp, controller) = match raw.controller {
+        Some(c) => (Some(c.span()), controller(cx, Some(c))?),
+        None => (None, controller(cx, None)?),
+    };
+    if let TaskSpec::Push { .. } = task {
+        // The planner's occupancy grid covers the arena at this resolution.
+        let res = controller.push.grid_resolution_m;
+        let cells = ((arena.x[1] - arena.x[0]) / res).ceil() * ((arena.y[1] - arena.y[0]) / res).ceil();
+        if cells > MAX_GRID_CELLS as f64 {
+            return cx.err(
+                csp,
+                "controller.push.grid_resolution_m",
+                format!("makes a grid of {cells:.0} cells over the arena; at most {MAX_GRID_CELLS}"),
+            );
+        }
+    }
     let noise = noise(cx, raw.noise)?;
     let faults = faults(cx, raw.faults, robots.len())?;
     Ok(Scenario {

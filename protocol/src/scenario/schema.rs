@@ -20,6 +20,12 @@ pub const MAX_TICKS: u64 = 86_400_000;
 pub const MAX_ROBOTS: u32 = 1_000;
 /// The largest coordinate or size anywhere in a scenario, m.
 pub const MAX_COORD_M: f64 = 1_000.0;
+/// The largest value of any other positive or non-negative number of a scenario (a size,
+/// a mass, a friction coefficient, a gain, a speed, a noise level), in its SI unit.
+pub const MAX_MAGNITUDE: f64 = 1e6;
+/// The most cells of the single-robot planner's occupancy grid over the arena (a
+/// 2000 × 2000 grid).
+pub const MAX_GRID_CELLS: u64 = 4_000_000;
 
 /// Simulation and control timing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
