@@ -6,13 +6,16 @@
 
 //!
 //! The module along its seams: [`schema`] the resolved types, [`raw`] the file's own shape
-//! (and its JSON Schema), [`source`] line and field positions, [`resolve`] the checks.
+//! (and its JSON Schema), [`source`] line and field positions, [`resolve`] the checks,
+//! [`faults`] the fault injection.
 
+pub mod faults;
 pub mod raw;
 mod resolve;
 pub mod schema;
 mod source;
 
+pub use faults::*;
 pub use raw::file_schema;
 pub use schema::*;
 

@@ -3,6 +3,7 @@
 //! leave out. [`file_schema`] is its JSON Schema (`pushswarm schema`), which every file
 //! under `scenarios/` validates against.
 
+use super::faults::FaultsSpec;
 use super::schema::*;
 use schemars::JsonSchema;
 use serde::Deserialize;

@@ -1,6 +1,7 @@
 //! The resolved scenario's types: what a run is made of, every default filled in. The
 //! file's own shape (the same names, a few flat where these nest) is [`super::raw`].
 
+use super::faults::FaultsSpec;
 use crate::messages::SwarmParams;
 use mechanics::geometry as geo;
 use mechanics::shapes;
@@ -511,86 +512,4 @@ pub struct Scenario {
     pub noise: NoiseSpec,
     #[serde(default)]
     pub faults: FaultsSpec,
-}
-
-/// `[faults]`: seeded fault injection (DESIGN.md §5), so that fault runs are
-/// reproducible in the harness, in one process and one process per robot alike. Every
-/// draw is a function of (seed, robot, tick), not of a generator's state, so no two
-/// roles need to agree on an order of draws ([`FaultsSpec::drops_command`]).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct FaultsSpec {
-    /// Seeds the draws; default the scenario's seed.
-    pub seed: Option<u64>,
-    /// Probability that a robot's command for a tick is lost on the radio link, in
-    /// [0, 1): the robot keeps its last command, as a real radio link does.
-    pub drop_commands: f64,
-    /// Probability that a robot's agent misses a frame, in [0, 1): it does not answer
-    /// that tick, and its robot keeps its last command.
-    pub drop_frames: f64,
-    /// Extra ticks before a command reaches its robot (at most [`MAX_DELAY_TICKS`]).
-    pub command_delay_ticks: u32,
-    /// Scheduled agent crashes, each with an optional restart.
-    #[serde(rename = "crash")]
-    pub crashes: Vec<Crash>,
-}
-
-/// The longest command delay a scenario may ask for, ticks.
-pub const MAX_DELAY_TICKS: u32 = 1000;
-
-/// One scheduled crash: robot `robot`'s agent dies at the first frame at or after `at_s`
-/// and, with `restart_s`, a fresh agent takes over from the first frame at or after it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Crash {
-    pub robot: u32,
-    /// Simulated time of the crash, s.
-    pub at_s: f64,
-    /// Simulated time of the restart, s (after `at_s`); none: the agent stays down.
-    #[serde(default)]
-    pub restart_s: Option<f64>,
-}
-
-impl FaultsSpec {
-    /// Whether any fault is asked for.
-    pub fn any(&self) -> bool {
-        self.drop_commands > 0.0 || self.drop_frames > 0.0 || self.command_delay_ticks > 0 || !self.crashes.is_empty()
-    }
-
-    /// Whether robot `robot`'s command answering tick `seq` is lost.
-    pub fn drops_command(&self, scenario_seed: u64, robot: u32, seq: u64) -> bool {
-        self.draw(scenario_seed, 1, robot, seq) < self.drop_commands
-    }
-
-    /// Whether robot `robot`'s agent misses frame `seq`.
-    pub fn drops_frame(&self, scenario_seed: u64, robot: u32, seq: u64) -> bool {
-        self.draw(scenario_seed, 2, robot, seq) < self.drop_frames
-    }
-
-    /// Whether robot `robot`'s agent is down (crashed, not yet restarted) at `time_s`.
-    pub fn down(&self, robot: u32, time_s: f64) -> bool {
-        self.crashes.iter().any(|c| c.robot == robot && time_s >= c.at_s && c.restart_s.is_none_or(|r| time_s < r))
-    }
-
-    /// Whether the tick at `time_s` is robot `robot`'s restart: its agent was down at
-    /// the tick before and is up at this one.
-    pub fn restarts(&self, robot: u32, time_s: f64, tick_s: f64) -> bool {
-        self.down(robot, time_s - tick_s) && !self.down(robot, time_s)
-    }
-
-    /// A uniform draw in [0, 1) from (seed, stream, robot, tick): SplitMix64's finaliser
-    /// over the four mixed together. Hand-written because it must be a pure function of
-    /// its inputs (a seeded generator would make each draw depend on the draws before
-    /// it, so on the order in which roles happen to draw).
-    fn draw(&self, scenario_seed: u64, stream: u64, robot: u32, seq: u64) -> f64 {
-        let seed = self.seed.unwrap_or(scenario_seed);
-        let mut z = seed
-            ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            ^ (u64::from(robot) << 40)
-            ^ seq.wrapping_mul(0xD1B5_4A32_D192_ED03);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
 }

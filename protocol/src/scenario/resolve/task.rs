@@ -1,0 +1,153 @@
+//! What a run is asked to do and how: the task (its targets checked against the world),
+//! the controllers' parameters and the motion capture's noise.
+
+use super::{non_negative, positive, split, Result, World};
+use crate::scenario::raw::RawTask;
+use crate::scenario::schema::*;
+use crate::scenario::source::Ctx;
+use mechanics::geometry as geo;
+use toml::Spanned;
+/// `[task]`: its values in range, and what it names (robots, objects, goals, targets)
+/// there and reachable.
+pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpec> {
+    let (arena, obstacles, objects, robots, model) = (w.arena, w.obstacles, w.objects, w.robots, w.model);
+    let robot_spans = w.robot_spans;
+    let tsp = raw.span();
+    let task = raw.into_inner().resolve();
+    match &task {
+        TaskSpec::Goto { tolerance_m, heading_tolerance_rad } => {
+            positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+            positive(cx, &tsp, "task.heading_tolerance_rad", *heading_tolerance_rad)?;
+            if let Some(i) = robots.iter().position(|r| r.goal.is_none()) {
+                return cx.err(
+                    Some(robot_spans[i].clone()),
+                    format!("robots[{i}].goal"),
+                    "mode \"goto\" needs a goal for every robot",
+                );
+            }
+        }
+        TaskSpec::Swarm {
+            targets,
+            tolerance_m,
+            object,
+            params: crate::messages::SwarmParams { sigma_x, sigma_y, dt_s, gain, robot_field, covering_mean },
+            stall_s,
+            ..
+        } => {
+            if let Some(s) = stall_s {
+                positive(cx, &tsp, "task.stall_s", *s)?;
+            }
+            if *covering_mean && !*robot_field {
+                return cx.err(
+                    Some(tsp),
+                    "task.covering_mean",
+                    "needs robot_field = true (the robots going round are the per-robot field's)",
+                );
+            }
+            positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+            positive(cx, &tsp, "task.sigma_x", *sigma_x)?;
+            positive(cx, &tsp, "task.sigma_y", *sigma_y)?;
+            positive(cx, &tsp, "task.dt_s", *dt_s)?;
+            positive(cx, &tsp, "task.gain", *gain)?;
+            if targets.is_empty() {
+                return cx.err(Some(tsp), "task.targets", "a swarm task needs at least one target");
+            }
+            let Some(o) = objects.get(*object as usize) else {
+                return cx.err(
+                    Some(tsp),
+                    "task.object",
+                    format!("there is no object {object} ({} objects)", objects.len()),
+                );
+            };
+            let r_man = mechanics::geometry::enclosing_circle(&o.shape.outline()).1;
+            if let Some(i) = targets.iter().position(|t| !arena.contains(*t, r_man)) {
+                return cx.err(
+                    Some(tsp),
+                    format!("task.targets[{i}]"),
+                    format!("target {:?} is outside the arena for an object of radius {r_man:.3} m", targets[i]),
+                );
+            }
+            let inside = targets
+                .iter()
+                .enumerate()
+                .find_map(|(i, t)| obstacles.iter().position(|ob| ob.overlaps_disc(*t, 0.0)).map(|j| (i, j)));
+            if let Some((i, j)) = inside {
+                return cx.err(
+                    Some(tsp),
+                    format!("task.targets[{i}]"),
+                    format!("target {:?} is inside obstacle {j}", targets[i]),
+                );
+            }
+        }
+        TaskSpec::Push { .. } => {} // checked below
+    }
+    if let TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = &task {
+        positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
+        positive(cx, &tsp, "task.heading_tolerance_rad", *heading_tolerance_rad)?;
+        if *robot as usize >= robots.len() {
+            return cx.err(Some(tsp), "task.robot", format!("there is no robot {robot} ({} robots)", robots.len()));
+        }
+        let Some(o) = objects.get(*object as usize) else {
+            return cx.err(
+                Some(tsp),
+                "task.object",
+                format!("there is no object {object} ({} objects)", objects.len()),
+            );
+        };
+        if !matches!(model.bumper, Bumper::Flat { .. }) {
+            return cx.err(Some(tsp), "task", "mode \"push\" needs a robot_model with a flat bumper");
+        }
+        let placed = geo::transform(&o.shape.outline(), target[0], target[1], target[2]);
+        if placed.iter().any(|p| !arena.contains(*p, 0.0)) {
+            return cx.err(Some(tsp), "task.target", format!("target {target:?} puts the object outside the arena"));
+        }
+        if let Some(j) = obstacles.iter().position(|ob| ob.overlaps_polygon(&placed)) {
+            return cx.err(Some(tsp), "task.target", format!("target {target:?} puts the object inside obstacle {j}"));
+        }
+    }
+    Ok(task)
+}
+
+/// `[controller]`: gains positive, fractions in range.
+pub(super) fn controller(cx: &Ctx, c: Option<Spanned<ControllerSpec>>) -> Result<ControllerSpec> {
+    let (csp, controller) = split(c);
+    let g = &controller.goto;
+    positive(cx, &csp, "controller.goto.gain", g.gain)?;
+    positive(cx, &csp, "controller.goto.lookahead_m", g.lookahead_m)?;
+    positive(cx, &csp, "controller.goto.turn_gain", g.turn_gain)?;
+    if !(g.speed_fraction > 0.0 && g.speed_fraction <= 1.0) {
+        return cx.err(Some(csp), "controller.goto.speed_fraction", "must be in (0, 1]");
+    }
+    let pp = &controller.push;
+    positive(cx, &csp, "controller.push.push_speed", pp.push_speed)?;
+    positive(cx, &csp, "controller.push.travel_speed", pp.travel_speed)?;
+    positive(cx, &csp, "controller.push.approach_speed", pp.approach_speed)?;
+    positive(cx, &csp, "controller.push.safe_distance_m", pp.safe_distance_m)?;
+    positive(cx, &csp, "controller.push.grid_resolution_m", pp.grid_resolution_m)?;
+    non_negative(cx, &csp, "controller.push.clearance_margin_m", pp.clearance_margin_m)?;
+    if !(pp.pose_filter_gain > 0.0 && pp.pose_filter_gain <= 1.0) {
+        return cx.err(Some(csp), "controller.push.pose_filter_gain", "must be in (0, 1]");
+    }
+    if pp.limit_margin < 1.0 {
+        return cx.err(Some(csp), "controller.push.limit_margin", "must be at least 1");
+    }
+    if pp.planner_expansions == 0 {
+        return cx.err(Some(csp), "controller.push.planner_expansions", "must be at least 1");
+    }
+    if pp.mpc_horizon < 2 {
+        return cx.err(Some(csp), "controller.push.mpc_horizon", "must be at least 2");
+    }
+    Ok(controller)
+}
+
+/// `[noise]`: standard deviations not negative, the friction mismatch below 1.
+pub(super) fn noise(cx: &Ctx, n: Option<Spanned<NoiseSpec>>) -> Result<NoiseSpec> {
+    let (nsp, noise) = split(n);
+    if !(0.0..1.0).contains(&noise.friction_mismatch) {
+        return cx.err(Some(nsp), "noise.friction_mismatch", "must be in [0, 1)");
+    }
+    non_negative(cx, &nsp, "noise.pose_std_m", noise.pose_std_m)?;
+    non_negative(cx, &nsp, "noise.pose_std_rad", noise.pose_std_rad)?;
+
+    Ok(noise)
+}
