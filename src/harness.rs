@@ -102,9 +102,6 @@ impl Harness {
                 }
             }
         }
-        if let Ok(d) = protocol::decode::<Density>(bytes) {
-            self.last_density = Some(d);
-        }
     }
 
     /// Agents whose restart by the crash schedule falls on this tick come up, with the
@@ -148,6 +145,7 @@ impl Harness {
             let bytes = encode(&d);
             sink(&density_key, &bytes)?;
             self.densities(&density_key, &bytes);
+            self.last_density = Some(d);
         }
         let bytes = encode(&self.coordinator.initial_ack());
         sink(&tick_key, &bytes)?;
@@ -173,10 +171,11 @@ impl Harness {
                     sink(&task_key, &bytes)?;
                     self.tasks(&task_key, &bytes);
                 }
-                if let Some(d) = &step.density {
-                    let bytes = encode(d);
+                if let Some(d) = step.density {
+                    let bytes = encode(&d);
                     sink(&density_key, &bytes)?;
                     self.densities(&density_key, &bytes);
+                    self.last_density = Some(d);
                 }
                 let bytes = encode(&step.ack);
                 sink(&tick_key, &bytes)?;

@@ -6,8 +6,8 @@
 use crate::scene;
 use mechanics::P2;
 use protocol::scenario::Scenario;
+use protocol::Reject;
 use protocol::{AgentStatus, RunSummary, SimStats, Task, WorldFrame};
-use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
@@ -76,9 +76,16 @@ fn schema(kind: Kind) -> Option<(String, Vec<u8>)> {
     Some((protocol::schemas::name(short), serde_json::to_vec(&s).ok()?))
 }
 
-#[derive(Deserialize)]
-struct Stamp {
-    time_s: Option<f64>,
+/// A message the recorder took in, decoded once.
+enum Decoded {
+    Frame(WorldFrame),
+    Task(Task),
+    Density(protocol::Density),
+    Status(AgentStatus),
+    Summary(Box<RunSummary>),
+    SimStats(Box<SimStats>),
+    /// Only its time is needed.
+    Stamped(f64),
 }
 
 pub struct Recorder {
@@ -177,114 +184,105 @@ impl Recorder {
         Ok(c)
     }
 
-    /// Whether a message is one of this run's: it decodes as its key's type; a frame is
-    /// the next tick (a stray of an old or a far tick is not), a summary is this run's
-    /// and the first, the simulator's report the first. What does not is counted, not
-    /// recorded, so `run.mcap` holds the run as its roles saw it.
-    fn fits(&self, key: &str, kind: Kind, payload: &[u8], frame: &Option<WorldFrame>) -> bool {
+    /// The message decoded as its key's type, if it is one of this run's: a frame of the
+    /// next tick (a stray of an old or a far tick is not), the first summary and of this
+    /// run, the simulator's first report. What is not is counted, not recorded, so
+    /// `run.mcap` holds the run as its roles saw it.
+    fn admit(&self, key: &str, kind: Kind, payload: &[u8]) -> Option<Decoded> {
         let r = &self.rejected;
-        match kind {
-            Kind::Frame => match (frame, self.last_seq) {
-                (None, _) => false,
-                (Some(f), Some(k)) if f.seq != k + 1 => {
-                    r.reject(key, if f.seq <= k { protocol::Reject::StaleSeq } else { protocol::Reject::FutureSeq });
-                    false
+        Some(match kind {
+            Kind::Frame => {
+                let f = r.decode::<WorldFrame>(key, payload)?;
+                match self.last_seq {
+                    Some(k) if f.seq != k + 1 => {
+                        r.reject(key, if f.seq <= k { Reject::StaleSeq } else { Reject::FutureSeq });
+                        return None;
+                    }
+                    _ => Decoded::Frame(f),
                 }
-                _ => true,
-            },
-            Kind::Cmd => r.decode::<protocol::WheelCommand>(key, payload).is_some(),
-            Kind::Tick => r.decode::<protocol::TickAck>(key, payload).is_some(),
-            Kind::Targets => r.decode::<protocol::Targets>(key, payload).is_some(),
-            Kind::Task => r.decode::<Task>(key, payload).is_some(),
-            Kind::Density => r.decode::<protocol::Density>(key, payload).is_some(),
-            Kind::Status => r.decode::<AgentStatus>(key, payload).is_some(),
-            Kind::Summary => match r.decode::<RunSummary>(key, payload) {
-                Some(s) if self.summary.is_none() && self.root.strip_prefix("pushswarm/") == Some(s.run.as_str()) => {
-                    true
-                }
-                Some(_) => {
-                    r.reject(key, protocol::Reject::OtherRun);
-                    false
-                }
-                None => false,
-            },
-            Kind::SimStats => self.stats.is_none() && r.decode::<SimStats>(key, payload).is_some(),
-            Kind::Other => {
-                r.reject(key, protocol::Reject::Malformed);
-                false
             }
-        }
+            Kind::Cmd => Decoded::Stamped(r.decode::<protocol::WheelCommand>(key, payload)?.time_s),
+            Kind::Tick => Decoded::Stamped(r.decode::<protocol::TickAck>(key, payload)?.time_s),
+            Kind::Targets => Decoded::Stamped(r.decode::<protocol::Targets>(key, payload)?.time_s),
+            Kind::Task => Decoded::Task(r.decode(key, payload)?),
+            Kind::Density => Decoded::Density(r.decode(key, payload)?),
+            Kind::Status => Decoded::Status(r.decode(key, payload)?),
+            Kind::Summary => {
+                let s: RunSummary = r.decode(key, payload)?;
+                if self.summary.is_some() || self.root.strip_prefix("pushswarm/") != Some(s.run.as_str()) {
+                    r.reject(key, Reject::OtherRun);
+                    return None;
+                }
+                Decoded::Summary(Box::new(s))
+            }
+            Kind::SimStats if self.stats.is_some() => return None,
+            Kind::SimStats => Decoded::SimStats(Box::new(r.decode(key, payload)?)),
+            Kind::Other => {
+                r.reject(key, Reject::Malformed);
+                return None;
+            }
+        })
     }
 
-    /// Records one message of the run ([`Recorder::fits`]); decodes the ones the scene,
-    /// plots and progress need.
+    /// Records one message of the run ([`Recorder::admit`]), with the scene, plots and
+    /// progress it feeds.
     pub fn record(&mut self, key: &str, payload: &[u8]) -> Result<(), Error> {
         let kind = kind_of(&self.root, key);
-        // Frames are decoded once, for their time and the scene; the rest only for their stamp.
-        let frame = if kind == Kind::Frame { self.rejected.decode::<WorldFrame>(key, payload) } else { None };
-        if !self.fits(key, kind, payload, &frame) {
-            return Ok(());
-        }
-        let t = match &frame {
-            Some(f) => ns(f.time_s),
-            None => serde_json::from_slice::<Stamp>(payload)
-                .ok()
-                .and_then(|s| s.time_s)
-                .map_or(ns(self.last_frame_time_s), ns),
+        let Some(msg) = self.admit(key, kind, payload) else { return Ok(()) };
+        let time_s = match &msg {
+            Decoded::Frame(f) => f.time_s,
+            Decoded::Task(t) => t.time_s,
+            Decoded::Density(d) => d.time_s,
+            Decoded::Status(s) => s.time_s,
+            Decoded::Stamped(t) => *t,
+            Decoded::Summary(_) | Decoded::SimStats(_) => self.last_frame_time_s,
         };
+        let t = ns(time_s);
         let ch = self.channel(key, kind)?;
         self.write(ch, t, payload)?;
-        match kind {
-            Kind::Frame => {
-                if let Some(f) = frame {
-                    self.frames += 1;
-                    self.last_seq = Some(f.seq);
-                    self.last_frame_time_s = f.time_s;
-                    for r in &f.robots {
-                        if let Some(tr) = self.trajectories.robots.get_mut(r.id as usize) {
-                            tr.push([r.pose.x, r.pose.y]);
-                        }
-                    }
-                    for o in &f.objects {
-                        if let Some(tr) = self.trajectories.objects.get_mut(o.id as usize) {
-                            tr.push([o.pose.x, o.pose.y, o.pose.theta]);
-                        }
-                    }
-                    let s = serde_json::to_vec(&scene::bodies(&self.scenario, &self.outlines, &f))?;
-                    self.write(self.scene, t, &s)?;
-                }
-            }
-            Kind::Task => {
-                if let Some(task) = self.rejected.decode::<Task>(key, payload) {
-                    if self.last_task.as_ref() != Some(&task.kind) {
-                        if let Some(g) = scene::goals(&task.kind, task.time_s) {
-                            self.write(self.scene, t, &serde_json::to_vec(&g)?)?;
-                        }
-                        self.last_task = Some(task.kind);
+        match msg {
+            Decoded::Frame(f) => {
+                self.frames += 1;
+                self.last_seq = Some(f.seq);
+                self.last_frame_time_s = f.time_s;
+                for r in &f.robots {
+                    if let Some(tr) = self.trajectories.robots.get_mut(r.id as usize) {
+                        tr.push([r.pose.x, r.pose.y]);
                     }
                 }
+                for o in &f.objects {
+                    if let Some(tr) = self.trajectories.objects.get_mut(o.id as usize) {
+                        tr.push([o.pose.x, o.pose.y, o.pose.theta]);
+                    }
+                }
+                let s = serde_json::to_vec(&scene::bodies(&self.scenario, &self.outlines, &f))?;
+                self.write(self.scene, t, &s)?;
             }
-            Kind::Density => {
-                if let Some(d) = self.rejected.decode::<protocol::Density>(key, payload) {
-                    let s = serde_json::to_vec(&scene::density(&d))?;
-                    self.write(self.scene, t, &s)?;
+            Decoded::Task(task) => {
+                if self.last_task.as_ref() != Some(&task.kind) {
+                    if let Some(g) = scene::goals(&task.kind, task.time_s) {
+                        self.write(self.scene, t, &serde_json::to_vec(&g)?)?;
+                    }
+                    self.last_task = Some(task.kind);
                 }
             }
-            Kind::Status => {
-                if let Some(s) = self.rejected.decode::<AgentStatus>(key, payload) {
-                    if let Some(a) = self.arrived.get_mut(s.robot as usize) {
-                        *a = s.state == protocol::AgentState::Arrived;
-                    }
-                    if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
-                        if self.trajectories.references.last() != Some(&plan) {
-                            self.trajectories.references.push(plan);
-                        }
+            Decoded::Density(d) => {
+                let s = serde_json::to_vec(&scene::density(&d))?;
+                self.write(self.scene, t, &s)?;
+            }
+            Decoded::Status(s) => {
+                if let Some(a) = self.arrived.get_mut(s.robot as usize) {
+                    *a = s.state == protocol::AgentState::Arrived;
+                }
+                if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
+                    if self.trajectories.references.last() != Some(&plan) {
+                        self.trajectories.references.push(plan);
                     }
                 }
             }
-            Kind::Summary => self.summary = self.rejected.decode(key, payload),
-            Kind::SimStats => self.stats = self.rejected.decode(key, payload),
-            _ => {}
+            Decoded::Summary(s) => self.summary = Some(*s),
+            Decoded::SimStats(s) => self.stats = Some(*s),
+            Decoded::Stamped(_) => {}
         }
         if self.last_flush.elapsed() >= Duration::from_secs(1) {
             self.flush()?;

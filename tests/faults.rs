@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::{first_target, options, rewrite, run_in, scenario, topic, Layout};
+use common::{first_target, options, run_in, scenario, topic, Layout};
 use protocol::{AgentEventKind, AgentStatus, Reject, Rejections, RunSummary};
 use pushswarm::session::BusOptions;
 use std::path::{Path, PathBuf};
@@ -108,6 +108,24 @@ async fn wait_for_time(s: &zenoh::Session, run: &str, time_s: f64) {
     panic!("run {run} never reached t = {time_s} s");
 }
 
+/// Starts scenario `path` in `layout` under run name `run`, its router on a free
+/// loopback port; returns the launch, a session on the router and its endpoint.
+async fn launch(
+    dir: &Path,
+    path: &Path,
+    layout: Layout,
+    run: &str,
+) -> (tokio::task::JoinHandle<Result<pushswarm::RunOutcome, pushswarm::launcher::LaunchError>>, zenoh::Session, String)
+{
+    let endpoint = pushswarm::launcher::free_loopback_endpoint().unwrap();
+    let mut opts = options(path, &dir.join(run), layout);
+    opts.listen = Some(endpoint.clone());
+    opts.run = Some(run.into());
+    let launched = tokio::spawn(pushswarm::run(opts));
+    let s = observer(&endpoint).await;
+    (launched, s, endpoint)
+}
+
 /// Every malformed payload the test sends on each key.
 fn malformed() -> Vec<Vec<u8>> {
     vec![
@@ -130,13 +148,8 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
     let p = scenario("thesis/ch4-octagon-12.toml");
     let clean = run_in(&p, &tmp.path().join("clean"), Layout::Harness).await;
 
-    let endpoint = pushswarm::launcher::free_loopback_endpoint().unwrap();
     let run = "strays";
-    let mut opts = options(&p, &tmp.path().join("dirty"), Layout::InProcess);
-    opts.listen = Some(endpoint.clone());
-    opts.run = Some(run.into());
-    let launched = tokio::spawn(pushswarm::run(opts));
-    let s = observer(&endpoint).await;
+    let (launched, s, _) = launch(tmp.path(), &p, Layout::InProcess, run).await;
     wait_for_time(&s, run, 5.0).await;
     let key = |leaf: &str| format!("pushswarm/{run}/{leaf}");
     let frame =
@@ -253,30 +266,11 @@ fn kill9(run: &str, args: &[&str]) {
     assert!(ok, "kill -9 {}", found[0]);
 }
 
-/// Starts `rel` (rewritten by `replace`) as one process per role, under run name `run`;
-/// returns the launch and a session on its router.
-async fn launch(
-    dir: &Path,
-    rel: &str,
-    replace: &[(&str, &str)],
-    run: &str,
-) -> (tokio::task::JoinHandle<Result<pushswarm::RunOutcome, pushswarm::launcher::LaunchError>>, zenoh::Session, String)
-{
-    let p = if replace.is_empty() { scenario(rel) } else { rewrite(rel, dir, replace) };
-    let endpoint = pushswarm::launcher::free_loopback_endpoint().unwrap();
-    let mut opts = options(&p, &dir.join(run), Layout::MultiProcess);
-    opts.listen = Some(endpoint.clone());
-    opts.run = Some(run.into());
-    let launched = tokio::spawn(pushswarm::run(opts));
-    let s = observer(&endpoint).await;
-    (launched, s, endpoint)
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_killed_agents_of_twelve_lose_their_robots_not_the_swarm() {
     let tmp = tempfile::tempdir().unwrap();
     let run = "kill-two";
-    let (launched, s, _) = launch(tmp.path(), "thesis/ch4-octagon-12.toml", &[], run).await;
+    let (launched, s, _) = launch(tmp.path(), &scenario("thesis/ch4-octagon-12.toml"), Layout::MultiProcess, run).await;
     wait_for_time(&s, run, 10.0).await;
     kill9(run, &["agent", "--id", "3"]);
     kill9(run, &["agent", "--id", "8"]);
@@ -295,7 +289,8 @@ async fn two_killed_agents_of_twelve_lose_their_robots_not_the_swarm() {
 async fn a_killed_agent_started_again_by_hand_rejoins() {
     let tmp = tempfile::tempdir().unwrap();
     let run = "kill-restart";
-    let (launched, s, endpoint) = launch(tmp.path(), "thesis/ch4-octagon-12.toml", &[], run).await;
+    let (launched, s, endpoint) =
+        launch(tmp.path(), &scenario("thesis/ch4-octagon-12.toml"), Layout::MultiProcess, run).await;
     wait_for_time(&s, run, 10.0).await;
     kill9(run, &["agent", "--id", "5"]);
     // As a user would: the same command line on any host that reaches the router.
@@ -327,7 +322,7 @@ async fn killing_the_pusher_the_coordinator_or_the_simulator_ends_the_run_as_fai
         ("kill-coordinator", "thesis/ch4-octagon-12.toml", vec!["coordinator"], "coordinator lost at t = "),
         ("kill-simulator", "thesis/ch4-octagon-12.toml", vec!["simulator"], "simulator lost at t = "),
     ] {
-        let (launched, s, _) = launch(tmp.path(), rel, &[], run).await;
+        let (launched, s, _) = launch(tmp.path(), &scenario(rel), Layout::MultiProcess, run).await;
         wait_for_time(&s, run, 5.0).await;
         let killed_at = Instant::now();
         kill9(run, &victim);

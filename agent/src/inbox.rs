@@ -47,6 +47,21 @@ pub struct Inbox {
     faults: Option<(u32, u64, FaultsSpec)>,
 }
 
+/// Keeps `v` under `k` in `map` (the newest `kept` keys): the first copy of a key stands,
+/// a second one that is not `same` as it is refused.
+fn hold<V>(map: &mut BTreeMap<u64, V>, k: u64, v: V, kept: usize, same: fn(&V, &V) -> bool) -> Result<(), Reject> {
+    match map.get(&k) {
+        Some(held) if !same(held, &v) => return Err(Reject::Conflicting),
+        Some(_) => return Ok(()),
+        None => {}
+    }
+    map.insert(k, v);
+    while map.len() > kept {
+        map.pop_first();
+    }
+    Ok(())
+}
+
 /// What became of a frame that fits the run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arrival {
@@ -142,16 +157,7 @@ impl Inbox {
                 return Err(Reject::UnknownTaskVersion);
             }
         }
-        match self.tasks.get(&t.version) {
-            Some(held) if held.kind != t.kind => return Err(Reject::Conflicting),
-            Some(_) => return Ok(()),
-            None => {}
-        }
-        self.tasks.insert(t.version, t);
-        while self.tasks.len() > TASKS_KEPT {
-            self.tasks.pop_first();
-        }
-        Ok(())
+        hold(&mut self.tasks, t.version, t, TASKS_KEPT, |a, b| a.kind == b.kind)
     }
 
     /// A density: kept by tick. One of a tick already answered (or older than the
@@ -168,16 +174,7 @@ impl Inbox {
         if self.newest.is_some_and(|(k, _)| d.seq > k + MAX_SEQ_AHEAD) {
             return Err(Reject::FutureSeq);
         }
-        match self.densities.get(&d.seq) {
-            Some(held) if *held != d => return Err(Reject::Conflicting),
-            Some(_) => return Ok(()),
-            None => {}
-        }
-        self.densities.insert(d.seq, d);
-        while self.densities.len() > DENSITIES_KEPT {
-            self.densities.pop_first();
-        }
-        Ok(())
+        hold(&mut self.densities, d.seq, d, DENSITIES_KEPT, |a, b| a == b)
     }
 
     /// Whether a frame has been answered (an agent that has been running, as opposed to

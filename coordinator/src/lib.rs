@@ -202,11 +202,6 @@ impl Coordinator {
         }
     }
 
-    /// The agents lost now.
-    pub fn lost(&self) -> &BTreeSet<u32> {
-        &self.lost
-    }
-
     /// The simulator went before the run's end: the run fails, with the last frame seen.
     /// `None` when the run had already ended.
     pub fn simulator_lost(&mut self) -> Option<RunSummary> {
@@ -217,11 +212,6 @@ impl Coordinator {
         let s = self.summarize_at(seq, t, false, format!("simulator lost at t = {t:.2} s"), Default::default());
         self.summary = Some(s.clone());
         Some(s)
-    }
-
-    /// Messages rejected so far.
-    pub fn rejects(&self) -> &RejectCounter {
-        &self.rejects
     }
 
     /// An agent's status: the pushing robot's report goes into the summary. Wall-clock

@@ -75,11 +75,6 @@ impl Lockstep {
         self.started_at = now;
     }
 
-    /// The tick open now.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
     /// A command for tick `seq` from `robot`: it counts for this tick, or is stale (a
     /// tick already stepped), from the future, or a second answer to this tick.
     pub fn command(&mut self, robot: u32, seq: u64) -> Result<(), Reject> {

@@ -241,6 +241,9 @@ impl Simulator {
     /// Lockstep: robots whose agent restarts at the current tick by the crash schedule
     /// and is not up yet; a shell waits for them before it hands out the frame.
     pub fn awaiting(&self) -> Vec<u32> {
+        if self.faults.crashes.is_empty() {
+            return Vec::new();
+        }
         let t = self.plant.time_s();
         (0..self.cmds.len() as u32)
             .filter(|r| self.faults.restarts(*r, t, self.tick_s) && !self.lockstep.is_live(*r))

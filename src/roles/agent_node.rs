@@ -205,21 +205,22 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
     }
     let _token = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
 
-    let mut lost: Option<(String, tokio::time::Instant)> = None;
+    // After the coordinator or the simulator went: why, and a deadline for the summary.
+    let mut lost: Option<String> = None;
+    let give_up = tokio::time::sleep(Duration::from_secs(u64::from(u32::MAX)));
+    tokio::pin!(give_up);
     let end = loop {
-        let grace = lost.as_ref().map(|(_, t)| *t);
         tokio::select! {
             e = done_rx.recv() => break e.unwrap_or(End::Failed("the agent's channel closed".into())),
             Some((k, up)) = lost_rx.recv() => {
                 if let Some((role @ ("coordinator" | "simulator"), _)) = keys.parse_alive(&k) {
                     if !up && lost.is_none() {
-                        lost = Some((format!("{role} lost"), tokio::time::Instant::now() + LOSS_GRACE));
+                        lost = Some(format!("{role} lost"));
+                        give_up.as_mut().reset(tokio::time::Instant::now() + LOSS_GRACE);
                     }
                 }
             }
-            _ = async { tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)).await }, if grace.is_some() => {
-                break End::Lost(lost.take().map_or_else(String::new, |(why, _)| why));
-            }
+            () = &mut give_up, if lost.is_some() => break End::Lost(lost.take().unwrap_or_default()),
         }
     };
     let answered = state.lock().map_err(|_| "agent state poisoned")?.answered;
