@@ -6,14 +6,14 @@ use crate::{Coordinator, CoordinatorStep};
 use ::swarm::consensus;
 use ::swarm::potential::{self, Field};
 use protocol::scenario::{MeanSource, TaskSpec};
-use protocol::{Density, Metrics, TaskKind, WorldFrame};
+use protocol::{Density, Metrics, RobotState, TaskKind, WorldFrame};
 
 /// How far the object must move to count as moving for `task.stall_s`, m.
 pub(crate) const STALL_MOVE_M: f64 = 0.01;
 
-fn mean(frame: &WorldFrame) -> [f64; 2] {
-    let n = frame.robots.len().max(1) as f64;
-    [frame.robots.iter().map(|r| r.pose.x).sum::<f64>() / n, frame.robots.iter().map(|r| r.pose.y).sum::<f64>() / n]
+fn mean<'a>(robots: impl Iterator<Item = &'a RobotState> + Clone) -> [f64; 2] {
+    let n = robots.clone().count().max(1) as f64;
+    [robots.clone().map(|r| r.pose.x).sum::<f64>() / n, robots.map(|r| r.pose.y).sum::<f64>() / n]
 }
 
 /// The mean of the robots that cover the density: those behind the object, whom the
@@ -22,10 +22,16 @@ fn mean(frame: &WorldFrame) -> [f64; 2] {
 /// them would hold the density beside the object while those behind it could already
 /// push. The exact average of the signal the agents' consensus tracks, through the same
 /// `consensus::steering_mean`, so both modes steer by one definition.
-fn covering_mean(frame: &WorldFrame, p_o: [f64; 2], v_des: [f64; 2], field: &Field, spread: f64) -> [f64; 2] {
-    let n = frame.robots.len();
+fn covering_mean<'a>(
+    robots: impl Iterator<Item = &'a RobotState> + Clone,
+    p_o: [f64; 2],
+    v_des: [f64; 2],
+    field: &Field,
+    spread: f64,
+) -> [f64; 2] {
+    let n = robots.clone().count();
     let mut avg = [0.0; 5];
-    for r in &frame.robots {
+    for r in robots {
         let p = [r.pose.x, r.pose.y];
         let s = consensus::robot_signal(p, p_o, v_des, field, true);
         for k in 0..5 {
@@ -140,6 +146,16 @@ impl Coordinator {
         (a.x[1] - a.x[0]).hypot(a.y[1] - a.y[0])
     }
 
+    /// The robots that make up the swarm at `frame`: all but those whose agent is lost
+    /// or down by the crash schedule. A dead robot no longer follows the density, and
+    /// counting it in the mean (4.4) would pull the density towards where it stopped.
+    /// Every robot when none is in service.
+    fn in_service<'a>(&'a self, frame: &'a WorldFrame) -> impl Iterator<Item = &'a RobotState> + Clone + 'a {
+        let serving = move |r: &&RobotState| !self.lost.contains(&r.id) && !self.sc.faults.down(r.id, frame.time_s);
+        let any = frame.robots.iter().any(|r| serving(&r));
+        frame.robots.iter().filter(move |r| !any || serving(r))
+    }
+
     /// The true mean the swarm steers by (all robots', or the covering robots'), the
     /// object's position and the direction law's v_des; `None` without an object or target.
     fn steering_mean(&self, frame: &WorldFrame) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
@@ -149,10 +165,11 @@ impl Coordinator {
         let o = frame.objects.iter().find(|o| o.id == *object)?;
         let p_o = [o.pose.x, o.pose.y];
         let v_des = potential::direction(*targets.get(*active)?, p_o);
+        let robots = self.in_service(frame);
         let m = if params.covering_mean {
-            covering_mean(frame, p_o, v_des, &Field::thesis(*r_man), self.spread())
+            covering_mean(robots, p_o, v_des, &Field::thesis(*r_man), self.spread())
         } else {
-            mean(frame)
+            mean(robots)
         };
         Some((m, p_o, v_des))
     }

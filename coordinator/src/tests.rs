@@ -233,3 +233,35 @@ fn the_covering_mean_leaves_out_the_robots_going_round() {
     .unwrap_err();
     assert!(err.to_string().contains("task.covering_mean"), "{err}");
 }
+
+/// A lost agent's robot is out of the swarm: the density's mean is the robots' in
+/// service, and the loss and the rejoin are listed in the summary, stamped with the
+/// frame's time. By the crash schedule, a robot is out while its agent is down.
+#[test]
+fn a_lost_robot_leaves_the_swarm_mean_and_the_summary_lists_it() {
+    let mut sc = swarm();
+    sc.robots.push(protocol::scenario::RobotSpec { id: 2, ..sc.robots[0].clone() });
+    let mut c = Coordinator::new(sc.clone());
+    let at = |k: u64| {
+        let mut f = frame(k, &[Pose2::new(-0.5, 0.0, 0.0), Pose2::new(-0.5, 0.2, 0.0), Pose2::new(1.5, -1.5, 0.0)]);
+        f.objects = vec![ObjectState::at(0, Pose2::new(0.0, 0.0, 0.0))];
+        f
+    };
+    c.on_agent(2, false); // before the first frame: the start-up, not a loss
+    let all = c.step(&at(0)).density.unwrap().mean;
+    assert!((all[0] - 0.5 / 3.0).abs() < 1e-12 && (all[1] - (0.2 - 1.5) / 3.0).abs() < 1e-12, "{all:?}");
+    c.on_agent(2, false);
+    let two = c.step(&at(1)).density.unwrap().mean;
+    assert_eq!(two, [-0.5, 0.1], "robot 2 left out");
+    c.on_agent(2, true);
+    assert_eq!(c.step(&at(2)).density.unwrap().mean, all, "back in");
+    let (lost, back) = (AgentEventKind::Lost, AgentEventKind::Rejoined);
+    let ev: Vec<_> = c.events.iter().map(|e| (e.robot, e.event, e.time_s)).collect();
+    assert_eq!(ev, vec![(2, lost, 0.0), (2, back, 0.05)]);
+
+    // Down by the schedule from 0.05 s to 0.1 s: out of the mean for exactly those frames.
+    sc.faults.crashes = vec![protocol::scenario::Crash { robot: 2, at_s: 0.05, restart_s: Some(0.1) }];
+    let mut c = Coordinator::new(sc);
+    let means: Vec<[f64; 2]> = (0..3).map(|k| c.step(&at(k)).density.unwrap().mean).collect();
+    assert_eq!(means, vec![all, [-0.5, 0.1], all]);
+}
