@@ -174,6 +174,25 @@ enum Cmd {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
+    /// Record a run that another process started (a lab run, roles on several hosts):
+    /// run.mcap, and when the run ends summary.json and the plots, as `pushswarm run`
+    /// writes them. Ctrl-C stops it and writes what it has.
+    ///
+    /// Example: `pushswarm record --run lab-1 --connect tcp/192.168.1.10:7447 --out runs/lab-1`
+    Record {
+        /// Run name, as the roles were started with.
+        #[arg(long)]
+        run: String,
+        /// Router endpoint(s) to connect to.
+        #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT)]
+        connect: Vec<String>,
+        /// Zenoh JSON5 config file (TLS, ACL, ...).
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write the JSON Schemas of every message, of the resolved scenario and of the
     /// scenario file into a folder (one `<Name>.json` each).
     ///
@@ -207,7 +226,13 @@ fn fail(e: impl std::fmt::Display) -> ExitCode {
 }
 
 fn run_scenario(opts: RunOptions) -> ExitCode {
-    match runtime().block_on(launcher::run(opts)) {
+    finished(runtime().block_on(launcher::run(opts)))
+}
+
+/// A run's table and exit code: 0 on success, 1 when the task failed, 2 when it could
+/// not be carried out.
+fn finished(r: Result<launcher::RunOutcome, LaunchError>) -> ExitCode {
+    match r {
         Ok(o) => {
             println!("{}", launcher::table(&o));
             if o.summary.success {
@@ -366,6 +391,15 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Cmd::Plan { scenario, from } => plan(&scenario, from),
+        Cmd::Record { run, connect, zenoh_config, out } => {
+            let opts = launcher::RecordOptions {
+                run,
+                bus: BusOptions { endpoints: connect, config_file: zenoh_config },
+                out,
+                progress: true,
+            };
+            finished(runtime().block_on(launcher::record(opts)))
+        }
         Cmd::Replay { mcap, robot, scenario } => replay(&mcap, robot, scenario.as_deref()),
         Cmd::Schema { dir } => {
             if let Err(e) = write_schemas(&dir) {

@@ -5,6 +5,8 @@
 //! ([`outputs`]).
 
 mod outputs;
+mod record;
+mod watch;
 mod zenoh;
 
 use crate::recorder::Recorder;
@@ -15,6 +17,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use outputs::table;
+pub use record::{record, RecordOptions};
 
 /// What carries a run's messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]

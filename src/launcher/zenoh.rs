@@ -6,29 +6,19 @@
 //! its robot (`--fail-fast` ends the run instead); an agent with a restart in the
 //! scenario's crash schedule is started again at once (it waits for its restart tick).
 //! The coordinator or the simulator going before the summary (its liveliness token
-//! gone, wherever it ran) ends the run as failed within [`LOSS_GRACE`].
+//! gone, wherever it ran) ends the run as failed ([`super::watch`]).
 
+use super::watch::{progress_bar, watch, Event};
 use super::{free_loopback_endpoint, other, LaunchError, Ran, RunOptions};
 use crate::bus;
 use crate::recorder::Recorder;
 use crate::roles::{agent_node, coordinator_node, simulator_node, Clock};
 use crate::session::BusOptions;
-use indicatif::{ProgressBar, ProgressStyle};
 use protocol::keys::Keys;
 use protocol::Scenario;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
-
-enum Event {
-    Sample(String, Vec<u8>),
-    Alive(String, bool),
-    RoleEnded(String, Result<(), String>),
-}
-
-/// How long the launcher waits for a summary after the coordinator or the simulator
-/// went (at a normal end the summary is already on its way).
-const LOSS_GRACE: Duration = Duration::from_secs(3);
 
 /// Restarts an agent has left by the scenario's crash schedule.
 fn scheduled_restarts(sc: &Scenario, robot: u32) -> usize {
@@ -90,132 +80,41 @@ pub(super) async fn run(
     let mut restarts_left: Vec<usize> =
         (0..n as u32).map(|r| if opts.in_process { 0 } else { scheduled_restarts(sc, r) }).collect();
 
-    let bar = if opts.progress { ProgressBar::new(sc.time.max_ticks()) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} ticks  {msg}")
-            .map_err(other("progress"))?
-            .progress_chars("=> "),
-    );
-
+    let bar = progress_bar(opts.progress, sc)?;
     // Generous wall-clock bound: start-up, plus every tick waiting out its timeout in the
     // worst case would be far more; a hung run is caught by the roles' own timeouts.
     let wall_limit = Duration::from_secs_f64(120.0 + if opts.realtime { 1.5 } else { 10.0 } * sc.time.limit_s);
-    let deadline = tokio::time::Instant::now() + wall_limit;
-    let mut first_frame: Option<Instant> = None;
-    let mut summary_at: Option<Instant> = None;
-    let mut failure: Option<String> = None;
     let mut ended = 0usize;
-    let mut all_ended_at: Option<Instant> = None;
     // Coordinator, simulator and one agent per robot, in any layout (and each restart).
     let mut roles = 2 + n;
-    let mut lost: Option<(String, Instant)> = None;
-    loop {
-        let wait = match (summary_at, all_ended_at) {
-            (None, _) if lost.is_some() => {
-                tokio::time::Instant::from(lost.as_ref().map_or_else(Instant::now, |(_, t)| *t + LOSS_GRACE))
-            }
-            // After the summary, wait for the simulator's report (its timing and the true
-            // final poses): it follows at once, but a loaded machine (a test suite, a
-            // campaign) can hold it for seconds; once every role has ended, briefly.
-            (Some(t), None) => tokio::time::Instant::from(t + Duration::from_secs(30)),
-            (Some(t), Some(e)) => {
-                tokio::time::Instant::from((t + Duration::from_secs(30)).min(e + Duration::from_secs(2)))
-            }
-            // Every role has ended: the summary they published may still be in flight
-            // (under load it can arrive after the roles' ends).
-            (None, Some(t)) => tokio::time::Instant::from(t + Duration::from_secs(5)),
-            (None, None) => deadline,
-        };
-        let ev = match tokio::time::timeout_at(wait, rx.recv()).await {
-            Ok(Some(ev)) => ev,
-            Ok(None) => break,
-            Err(_) => {
-                if let (None, Some((why, _))) = (summary_at, &lost) {
-                    failure = Some(why.clone());
-                } else if summary_at.is_none() {
-                    failure = Some(if all_ended_at.is_some() {
-                        "every role ended without a summary".into()
-                    } else {
-                        format!("no result within {wall_limit:?}")
-                    });
-                }
-                break;
-            }
-        };
-        match ev {
-            Event::Sample(k, b) => {
-                let is_frame = k.ends_with("/frame");
-                recorder.record(&k, &b).map_err(other("recording"))?;
-                if is_frame {
-                    first_frame.get_or_insert_with(Instant::now);
-                    if recorder.frames.is_multiple_of(10) {
-                        bar.set_position(recorder.frames);
-                        let el = first_frame.map_or(0.0, |t| t.elapsed().as_secs_f64()).max(1e-6);
-                        let at_goal = recorder.arrived.iter().filter(|a| **a).count();
-                        bar.set_message(format!(
-                            "t = {:.1} s, {:.0} ticks/s, {at_goal}/{n} at goal",
-                            recorder.last_frame_time_s,
-                            recorder.frames as f64 / el
-                        ));
-                    }
-                }
-                if recorder.summary.is_some() && summary_at.is_none() {
-                    summary_at = Some(Instant::now());
-                }
-                if summary_at.is_some() && recorder.stats.is_some() {
-                    break;
+    let watched = watch(&mut rx, &mut recorder, keys, &bar, wall_limit, |w, t, name, r| {
+        ended += 1;
+        let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
+        match (r, agent) {
+            (Err(e), Some(id)) if w.summary_at.is_none() && !opts.fail_fast => {
+                bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
+                if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
+                    *left -= 1;
+                    spawn_agent(&exe, &common, id, &tx)?;
+                    roles += 1;
+                    processes += 1;
                 }
             }
-            Event::Alive(k, up) => {
-                let t = recorder.last_frame_time_s;
-                match keys.parse_alive(&k) {
-                    Some((role @ ("coordinator" | "simulator"), _))
-                        if !up && first_frame.is_some() && summary_at.is_none() && lost.is_none() =>
-                    {
-                        lost = Some((format!("{role} lost at t = {t:.2} s"), Instant::now()));
-                    }
-                    Some(("agent", id)) if first_frame.is_some() && summary_at.is_none() => {
-                        bar.println(format!("agent {id} {} at t = {t:.2} s", if up { "up" } else { "lost" }));
-                    }
-                    _ => {}
-                }
+            (Err(e), _) if w.summary_at.is_none() && opts.fail_fast => return Ok(Some(format!("{name} failed: {e}"))),
+            // The coordinator or the simulator: the run ends, after a grace for the
+            // summary the coordinator may still send (the simulator lost).
+            (Err(e), None) if w.summary_at.is_none() => {
+                w.lost.get_or_insert_with(|| (format!("{name} lost at t = {t:.2} s ({e})"), Instant::now()));
             }
-            Event::RoleEnded(name, r) => {
-                ended += 1;
-                let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
-                match (r, agent) {
-                    (Err(e), Some(id)) if summary_at.is_none() && !opts.fail_fast => {
-                        bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
-                        if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
-                            *left -= 1;
-                            spawn_agent(&exe, &common, id, &tx)?;
-                            roles += 1;
-                            processes += 1;
-                        }
-                    }
-                    (Err(e), _) if summary_at.is_none() && opts.fail_fast => {
-                        failure = Some(format!("{name} failed: {e}"));
-                        break;
-                    }
-                    // The coordinator or the simulator: the run ends, after a grace for
-                    // the summary the coordinator may still send (the simulator lost).
-                    (Err(e), None) if summary_at.is_none() => {
-                        let t = recorder.last_frame_time_s;
-                        lost.get_or_insert_with(|| (format!("{name} lost at t = {t:.2} s ({e})"), Instant::now()));
-                    }
-                    _ => {}
-                }
-                if ended == roles {
-                    all_ended_at = Some(Instant::now());
-                }
-            }
+            _ => {}
         }
-    }
-    bar.finish_and_clear();
-    let wall_s = match (first_frame, summary_at) {
-        (Some(a), Some(b)) => (b - a).as_secs_f64(),
-        _ => 0.0,
-    };
+        if ended == roles {
+            w.all_ended_at = Some(Instant::now());
+        }
+        Ok(None)
+    })
+    .await;
+    let (failure, wall_s) = watched?;
     // Let the roles see the summary and leave; children left over are killed on drop.
     drop(rec_session);
     drop(router);

@@ -1,0 +1,151 @@
+//! Watching a run on the bus, whoever started it: every message into the recorder,
+//! progress on the console, and the run's end, that is the summary with the simulator's
+//! report, or the coordinator or the simulator gone (a failed run within
+//! [`LOSS_GRACE`]), or no result within the wall-clock bound. `pushswarm run` adds the
+//! roles it started ([`Event::RoleEnded`]); `pushswarm record` watches a run started
+//! elsewhere.
+
+use super::{other, LaunchError};
+use crate::recorder::Recorder;
+use indicatif::{ProgressBar, ProgressStyle};
+use protocol::keys::Keys;
+use protocol::Scenario;
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+/// What the watch loop hears.
+pub(super) enum Event {
+    Sample(String, Vec<u8>),
+    Alive(String, bool),
+    /// A role this process started ended.
+    RoleEnded(String, Result<(), String>),
+    /// The user stopped the watch (Ctrl-C).
+    Stop,
+}
+
+/// How long a watch waits for a summary after the coordinator or the simulator went
+/// (at a normal end the summary is already on its way).
+pub(super) const LOSS_GRACE: Duration = Duration::from_secs(3);
+
+/// Where a run stands, as the watch has seen it.
+#[derive(Default)]
+pub(super) struct Watch {
+    pub first_frame: Option<Instant>,
+    pub summary_at: Option<Instant>,
+    /// The coordinator or the simulator went, why, and when.
+    pub lost: Option<(String, Instant)>,
+    /// Every role this process started has ended.
+    pub all_ended_at: Option<Instant>,
+}
+
+impl Watch {
+    /// When to stop waiting for the next event.
+    fn wait_until(&self, deadline: Instant) -> Instant {
+        match (self.summary_at, self.all_ended_at, &self.lost) {
+            (None, _, Some((_, t))) => *t + LOSS_GRACE,
+            // After the summary, wait for the simulator's report (its timing and the true
+            // final poses): it follows at once, but a loaded machine (a test suite, a
+            // campaign) can hold it for seconds; once every role has ended, briefly.
+            (Some(t), None, _) => t + Duration::from_secs(30),
+            (Some(t), Some(e), _) => (t + Duration::from_secs(30)).min(e + Duration::from_secs(2)),
+            // Every role has ended: the summary they published may still be in flight
+            // (under load it can arrive after the roles' ends).
+            (None, Some(t), None) => t + Duration::from_secs(5),
+            (None, None, None) => deadline,
+        }
+    }
+}
+
+/// The console's progress bar for a run of `sc` (hidden when `show` is off).
+pub(super) fn progress_bar(show: bool, sc: &Scenario) -> Result<ProgressBar, LaunchError> {
+    let bar = if show { ProgressBar::new(sc.time.max_ticks()) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} ticks  {msg}")
+            .map_err(other("progress"))?
+            .progress_chars("=> "),
+    );
+    Ok(bar)
+}
+
+/// Records and watches until the run ends; `role_ended` hears the ends of the roles the
+/// caller started (with the time of the last frame) and may end the watch with a
+/// failure. Returns why the run failed, if it did, and its wall time from the first
+/// frame to the summary, s.
+pub(super) async fn watch(
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    recorder: &mut Recorder,
+    keys: &Keys,
+    bar: &ProgressBar,
+    wall_limit: Duration,
+    mut role_ended: impl FnMut(&mut Watch, f64, String, Result<(), String>) -> Result<Option<String>, LaunchError>,
+) -> Result<(Option<String>, f64), LaunchError> {
+    let n = recorder.arrived.len();
+    let deadline = Instant::now() + wall_limit;
+    let mut w = Watch::default();
+    let failure = loop {
+        let ev = match tokio::time::timeout_at(w.wait_until(deadline).into(), rx.recv()).await {
+            Ok(Some(ev)) => ev,
+            Ok(None) => break None,
+            Err(_) => {
+                break match (&w.summary_at, &w.lost, &w.all_ended_at) {
+                    (Some(_), _, _) => None,
+                    (None, Some((why, _)), _) => Some(why.clone()),
+                    (None, None, Some(_)) => Some("every role ended without a summary".into()),
+                    (None, None, None) => Some(format!("no result within {wall_limit:?}")),
+                }
+            }
+        };
+        match ev {
+            Event::Sample(k, b) => {
+                recorder.record(&k, &b).map_err(other("recording"))?;
+                if k.ends_with("/frame") {
+                    let first = *w.first_frame.get_or_insert_with(Instant::now);
+                    if recorder.frames.is_multiple_of(10) {
+                        bar.set_position(recorder.frames);
+                        let el = first.elapsed().as_secs_f64().max(1e-6);
+                        let at_goal = recorder.arrived.iter().filter(|a| **a).count();
+                        bar.set_message(format!(
+                            "t = {:.1} s, {:.0} ticks/s, {at_goal}/{n} at goal",
+                            recorder.last_frame_time_s,
+                            recorder.frames as f64 / el
+                        ));
+                    }
+                }
+                if recorder.summary.is_some() && w.summary_at.is_none() {
+                    w.summary_at = Some(Instant::now());
+                }
+                if w.summary_at.is_some() && recorder.stats.is_some() {
+                    break None;
+                }
+            }
+            Event::Alive(k, up) => {
+                let t = recorder.last_frame_time_s;
+                let running = w.first_frame.is_some() && w.summary_at.is_none();
+                match keys.parse_alive(&k) {
+                    Some((role @ ("coordinator" | "simulator"), _)) if !up && running && w.lost.is_none() => {
+                        w.lost = Some((format!("{role} lost at t = {t:.2} s"), Instant::now()));
+                    }
+                    Some(("agent", id)) if running => {
+                        bar.println(format!("agent {id} {} at t = {t:.2} s", if up { "up" } else { "lost" }));
+                    }
+                    _ => {}
+                }
+            }
+            Event::RoleEnded(name, r) => {
+                if let Some(f) = role_ended(&mut w, recorder.last_frame_time_s, name, r)? {
+                    break Some(f);
+                }
+            }
+            Event::Stop if w.summary_at.is_none() => {
+                break Some(format!("stopped by the user at t = {:.2} s", recorder.last_frame_time_s))
+            }
+            Event::Stop => break None,
+        }
+    };
+    bar.finish_and_clear();
+    let wall_s = match (w.first_frame, w.summary_at) {
+        (Some(a), Some(b)) => (b - a).as_secs_f64(),
+        _ => 0.0,
+    };
+    Ok((failure, wall_s))
+}
