@@ -104,8 +104,8 @@ pub struct Recorder {
     pub stats: Option<SimStats>,
     pub frames: u64,
     pub last_frame_time_s: f64,
-    /// The tick of the last frame recorded.
-    last_seq: Option<u64>,
+    /// The ticks of the frames recorded (a recorder may join a run at any tick).
+    frame_seqs: protocol::SeqWindow,
     /// Robots whose newest status says they are done (`arrived`).
     pub arrived: Vec<bool>,
     pub rejected: protocol::RejectCounter,
@@ -147,7 +147,7 @@ impl Recorder {
             stats: None,
             frames: 0,
             last_frame_time_s: 0.0,
-            last_seq: None,
+            frame_seqs: Default::default(),
             arrived: vec![false; scenario.robots.len()],
             rejected: Default::default(),
         };
@@ -188,18 +188,17 @@ impl Recorder {
     /// next tick (a stray of an old or a far tick is not), the first summary and of this
     /// run, the simulator's first report. What is not is counted, not recorded, so
     /// `run.mcap` holds the run as its roles saw it.
-    fn admit(&self, key: &str, kind: Kind, payload: &[u8]) -> Option<Decoded> {
+    fn admit(&mut self, key: &str, kind: Kind, payload: &[u8]) -> Option<Decoded> {
         let r = &self.rejected;
+        let seqs = &mut self.frame_seqs;
         Some(match kind {
             Kind::Frame => {
                 let f = r.decode::<WorldFrame>(key, payload)?;
-                match self.last_seq {
-                    Some(k) if f.seq != k + 1 => {
-                        r.reject(key, if f.seq <= k { Reject::StaleSeq } else { Reject::FutureSeq });
-                        return None;
-                    }
-                    _ => Decoded::Frame(f),
+                if let Err(why) = seqs.admit(f.seq) {
+                    r.reject(key, why);
+                    return None;
                 }
+                Decoded::Frame(f)
             }
             Kind::Cmd => Decoded::Stamped(r.decode::<protocol::WheelCommand>(key, payload)?.time_s),
             Kind::Tick => Decoded::Stamped(r.decode::<protocol::TickAck>(key, payload)?.time_s),
@@ -243,7 +242,6 @@ impl Recorder {
         match msg {
             Decoded::Frame(f) => {
                 self.frames += 1;
-                self.last_seq = Some(f.seq);
                 self.last_frame_time_s = f.time_s;
                 for r in &f.robots {
                     if let Some(tr) = self.trajectories.robots.get_mut(r.id as usize) {

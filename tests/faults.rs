@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::{first_target, options, run_in, scenario, topic, Layout};
+use common::{first_target, options, rewrite, run_in, scenario, topic, Layout};
 use protocol::{AgentEventKind, AgentStatus, Reject, Rejections, RunSummary};
 use pushswarm::session::BusOptions;
 use std::path::{Path, PathBuf};
@@ -145,7 +145,14 @@ fn json(v: serde_json::Value) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
     let tmp = tempfile::tempdir().unwrap();
-    let p = scenario("thesis/ch4-octagon-12.toml");
+    // 100 MB of strays through the router can hold a tick for seconds on a loaded
+    // machine: the lockstep waits for it rather than stepping on (which would change the
+    // frames for a reason that is not the strays').
+    let p = rewrite(
+        "thesis/ch4-octagon-12.toml",
+        tmp.path(),
+        &[("limit_s =", "limit_s = 1500.0\nlockstep_timeout_s = 60.0")],
+    );
     let clean = run_in(&p, &tmp.path().join("clean"), Layout::Harness).await;
 
     let run = "strays";
@@ -204,6 +211,7 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
     }
     let o = launched.await.unwrap().unwrap();
     assert!(o.summary.success, "{:?}", o.summary);
+    assert_eq!(o.stats.as_ref().unwrap().lockstep_timeouts, 0);
 
     // Not a frame changed.
     let (fc, fd) = (topic(&clean, "/frame"), topic(&o, "/frame"));

@@ -122,10 +122,20 @@ async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
     let summaries = watch.declare_subscriber("pushswarm/lab-1/summary").await.unwrap();
 
     let sc = scenario("goto-8.toml");
+    // Each role's stderr to a file, shown if the run does not end.
     let role = |args: &[&str], cfg: &str| {
+        let log = std::fs::File::create(dir.join(format!("{cfg}.log"))).unwrap();
         let mut c = Command::new(EXE);
         c.args(args).args(["--run", "lab-1", "--connect", &ep, "--zenoh-config"]).arg(dir.join(format!("{cfg}.json5")));
-        Proc(c.spawn().unwrap())
+        Proc(c.stderr(log).spawn().unwrap())
+    };
+    let logs = || {
+        let mut all = String::new();
+        for e in std::fs::read_dir(&dir).unwrap().flatten().filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+        {
+            all += &format!("--- {}\n{}\n", e.path().display(), std::fs::read_to_string(e.path()).unwrap_or_default());
+        }
+        all
     };
     let file = sc.display().to_string();
     let mut procs = vec![
@@ -135,10 +145,10 @@ async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
     for i in 0..8 {
         procs.push(role(&["agent", "--id", &i.to_string()], &format!("agent-{i}")));
     }
-    let sample = tokio::time::timeout(Duration::from_secs(120), summaries.recv_async())
-        .await
-        .expect("a summary within 2 min")
-        .unwrap();
+    let sample = match tokio::time::timeout(Duration::from_secs(120), summaries.recv_async()).await {
+        Ok(s) => s.unwrap(),
+        Err(_) => panic!("no summary within 2 min; the roles said:\n{}", logs()),
+    };
     let s: protocol::RunSummary = protocol::decode(&sample.payload().to_bytes()).unwrap();
     assert!(s.success, "{s:?}");
     assert_eq!(s.robots, 8);

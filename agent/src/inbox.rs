@@ -15,7 +15,7 @@
 
 use crate::Agent;
 use protocol::scenario::FaultsSpec;
-use protocol::{Clock, Density, Reject, Scenario, Task, WorldFrame, MAX_SEQ_AHEAD};
+use protocol::{Clock, Density, Reject, Scenario, SeqWindow, Task, WorldFrame, MAX_SEQ_AHEAD};
 use std::collections::BTreeMap;
 
 /// Task versions kept: a frame names the version in force, at most a few changes old.
@@ -23,9 +23,7 @@ const TASKS_KEPT: usize = 8;
 /// How far a task version may run ahead of the one the newest frame names (the
 /// coordinator can change it once per tick, and frames are in flight).
 const VERSIONS_AHEAD: u64 = 4;
-/// Consecutive frames far ahead after which the run is taken to have moved on (this
-/// agent was cut off), not a stray.
-const FUTURE_STREAK: u32 = 3;
+
 /// Densities kept, by tick: they may run a few ticks ahead of the frames.
 const DENSITIES_KEPT: usize = 8;
 
@@ -38,11 +36,10 @@ pub struct Inbox {
     pending: Option<WorldFrame>,
     /// The tick of the last frame answered.
     answered: Option<u64>,
-    /// The newest frame taken in (answered, waiting or missed by a fault): its tick and
-    /// the task version it names.
-    newest: Option<(u64, u64)>,
-    /// Frames far ahead in a row: the last one's tick and how many.
-    future_streak: Option<(u64, u32)>,
+    /// The ticks of the frames taken in (answered, waiting or missed by a fault).
+    seqs: SeqWindow,
+    /// The task version the newest frame taken in names.
+    in_force: Option<u64>,
     /// This robot and the scenario's faults (frames it misses, its downtime).
     faults: Option<(u32, u64, FaultsSpec)>,
 }
@@ -89,8 +86,8 @@ impl Inbox {
             densities: BTreeMap::new(),
             pending: None,
             answered: None,
-            newest: None,
-            future_streak: None,
+            seqs: SeqWindow::joining(),
+            in_force: None,
             faults: None,
         }
     }
@@ -105,31 +102,12 @@ impl Inbox {
     }
 
     /// A frame; an older one still waiting is dropped (it can no longer be answered in
-    /// time). A frame no newer than the newest taken in is stale (a tick is answered
-    /// once); one more than [`MAX_SEQ_AHEAD`] ticks ahead of it is refused, unless
-    /// [`FUTURE_STREAK`] such frames come in a row, one tick apart.
+    /// time). Its tick must fit the [`SeqWindow`]: a tick is answered once. The task
+    /// version it names is not checked: a frame is the simulator's word on the version
+    /// in force (an agent cut off for a while may find it several versions on).
     pub fn frame(&mut self, f: WorldFrame) -> Result<Arrival, Reject> {
-        if let Some((k, v)) = self.newest {
-            if f.seq <= k {
-                return Err(Reject::StaleSeq);
-            }
-            if f.seq > k + MAX_SEQ_AHEAD {
-                let streak = match self.future_streak {
-                    Some((s, n)) if f.seq == s + 1 => n + 1,
-                    _ => 1,
-                };
-                self.future_streak = Some((f.seq, streak));
-                if streak < FUTURE_STREAK {
-                    return Err(Reject::FutureSeq);
-                }
-            }
-            let known = self.tasks.last_key_value().map_or(v, |(t, _)| v.max(*t));
-            if self.clock == Clock::Lockstep && f.task_version > known + VERSIONS_AHEAD {
-                return Err(Reject::UnknownTaskVersion);
-            }
-        }
-        self.future_streak = None;
-        self.newest = Some((f.seq, f.task_version));
+        self.seqs.admit(f.seq)?;
+        self.in_force = Some(f.task_version);
         if let Some((robot, seed, faults)) = &self.faults {
             if faults.down(*robot, f.time_s) {
                 self.pending = None;
@@ -149,11 +127,11 @@ impl Inbox {
     /// a version must say the same (a heartbeat), or it is refused.
     pub fn task(&mut self, t: Task) -> Result<(), Reject> {
         let in_force = match self.clock {
-            Clock::Lockstep => self.newest.map(|(_, v)| v),
+            Clock::Lockstep => self.in_force,
             Clock::Realtime => self.tasks.last_key_value().map(|(v, _)| *v),
         };
         if let Some(v) = in_force {
-            if t.version < v || (self.clock == Clock::Lockstep && t.version > v + VERSIONS_AHEAD) {
+            if t.version < v || (self.clock == Clock::Lockstep && t.version > v.saturating_add(VERSIONS_AHEAD)) {
                 return Err(Reject::UnknownTaskVersion);
             }
         }
@@ -171,7 +149,7 @@ impl Inbox {
         if floor.is_some_and(|a| d.seq <= a) {
             return Err(Reject::StaleSeq);
         }
-        if self.newest.is_some_and(|(k, _)| d.seq > k + MAX_SEQ_AHEAD) {
+        if self.seqs.newest().is_some_and(|k| d.seq > k.saturating_add(MAX_SEQ_AHEAD)) {
             return Err(Reject::FutureSeq);
         }
         hold(&mut self.densities, d.seq, d, DENSITIES_KEPT, |a, b| a == b)
@@ -319,7 +297,6 @@ mod tests {
         assert!(i.take().is_some());
         // Frames: far ahead, or naming a version far ahead of any seen.
         assert_eq!(i.frame(frame(10 + MAX_SEQ_AHEAD + 1, 1)), Err(Reject::FutureSeq));
-        assert_eq!(i.frame(frame(11, 1 + VERSIONS_AHEAD + 1)), Err(Reject::UnknownTaskVersion));
         // Tasks: older than in force, far ahead, or a version rewritten.
         assert_eq!(i.task(task(0, TaskKind::Idle)), Err(Reject::UnknownTaskVersion));
         assert_eq!(i.task(task(999, TaskKind::Idle)), Err(Reject::UnknownTaskVersion));
@@ -336,12 +313,16 @@ mod tests {
         i.frame(frame(11, 1)).unwrap();
         let r = i.take().unwrap();
         assert_eq!((r.task.kind.clone(), r.density.cloned()), (swarm(), Some(density(11))));
-        // A run that really moved on while this agent was cut off is followed.
+        // A run that really moved on, several task versions too, while this agent was cut
+        // off is followed: its frames after a streak, then its tasks.
         let far = 11 + MAX_SEQ_AHEAD + 50;
-        for k in 0..FUTURE_STREAK as u64 - 1 {
-            assert_eq!(i.frame(frame(far + k, 1)), Err(Reject::FutureSeq));
+        let streak = SeqWindow::FUTURE_STREAK as u64;
+        for k in 0..streak - 1 {
+            assert_eq!(i.frame(frame(far + k, 9)), Err(Reject::FutureSeq));
         }
-        assert_eq!(i.frame(frame(far + FUTURE_STREAK as u64 - 1, 1)), Ok(Arrival::Queued));
+        assert_eq!(i.frame(frame(far + streak - 1, 9)), Ok(Arrival::Queued));
+        assert_eq!(i.task(task(9, TaskKind::Done)), Ok(()));
+        assert_eq!(i.take().map(|r| r.task.version), Some(9));
     }
 
     #[test]

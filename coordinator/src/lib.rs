@@ -15,7 +15,7 @@ mod tests;
 use protocol::scenario::{MeanSource, Scenario, TaskSpec};
 use protocol::{
     AgentEvent, AgentEventKind, AgentStatus, Density, PushReport, Reject, RejectCounter, RobotGoal, RunSummary, Task,
-    TaskKind, TickAck, WorldFrame, MAX_SEQ_AHEAD,
+    TaskKind, TickAck, WorldFrame,
 };
 use std::collections::BTreeSet;
 
@@ -41,12 +41,11 @@ pub struct Coordinator {
     rejects: RejectCounter,
     /// The tick and time of the last frame stepped.
     last_frame: Option<(u64, f64)>,
+    /// The frames' ticks taken in.
+    seqs: protocol::SeqWindow,
     /// Agents whose liveliness token is gone, and the run's lost and rejoined events.
     lost: BTreeSet<u32>,
     events: Vec<AgentEvent>,
-    /// Agents up again during their downtime by the crash schedule: they rejoin at their
-    /// restart tick, when they answer again.
-    restarting: BTreeSet<u32>,
 }
 
 /// Ticks between two publications of an unchanged task (a heartbeat for agents that
@@ -85,9 +84,9 @@ impl Coordinator {
             run: String::new(),
             rejects: RejectCounter::default(),
             last_frame: None,
+            seqs: protocol::SeqWindow::from_start(),
             lost: BTreeSet::new(),
             events: Vec::new(),
-            restarting: BTreeSet::new(),
         };
         c.current = c.kind(0);
         c
@@ -144,13 +143,7 @@ impl Coordinator {
     /// (a stale or far-future frame is rejected and counted), then stepped.
     pub fn on_frame(&mut self, key: &str, bytes: &[u8]) -> Option<CoordinatorStep> {
         let f = self.rejects.decode::<WorldFrame>(key, bytes)?;
-        let fits = match self.last_frame {
-            Some((k, _)) if f.seq <= k => Err(Reject::StaleSeq),
-            Some((k, _)) if f.seq > k + MAX_SEQ_AHEAD => Err(Reject::FutureSeq),
-            None if f.seq > MAX_SEQ_AHEAD => Err(Reject::FutureSeq),
-            _ => Ok(()),
-        };
-        if let Err(why) = fits {
+        if let Err(why) = self.seqs.admit(f.seq) {
             self.rejects.reject(key, why);
             return None;
         }
@@ -173,33 +166,45 @@ impl Coordinator {
 
     /// Robot `robot`'s agent came up or went (its liveliness token). Before the first
     /// frame this is the start-up; after it, a loss or a rejoin, listed in the summary.
+    /// A robot in the scenario's crash schedule is left to the schedule
+    /// ([`Coordinator::scheduled`]): when its token's news arrives against the frames is
+    /// the transport's business, and the run must not depend on it.
     pub fn on_agent(&mut self, robot: u32, up: bool) {
         let Some((_, t)) = self.last_frame else { return };
-        if robot as usize >= self.sc.robots.len() {
+        if robot as usize >= self.sc.robots.len() || self.sc.faults.crashes.iter().any(|c| c.robot == robot) {
             return;
         }
         let event = match up {
             false if self.lost.insert(robot) => AgentEventKind::Lost,
-            true if self.sc.faults.down(robot, t) => {
-                self.restarting.insert(robot);
-                return;
-            }
             true if self.lost.remove(&robot) => AgentEventKind::Rejoined,
             _ => return,
         };
         self.events.push(AgentEvent { robot, event, time_s: t });
     }
 
-    /// Agents restarted by the crash schedule whose downtime ends at `frame`.
-    fn restarted(&mut self, frame: &WorldFrame) {
-        let faults = &self.sc.faults;
-        let back: Vec<u32> = self.restarting.iter().copied().filter(|r| !faults.down(*r, frame.time_s)).collect();
-        for robot in back {
-            self.restarting.remove(&robot);
-            if self.lost.remove(&robot) {
-                self.events.push(AgentEvent { robot, event: AgentEventKind::Rejoined, time_s: frame.time_s });
+    /// The crash schedule's losses and restarts that fall on `frame`, as events: a robot
+    /// is lost at the first frame of its agent's downtime and rejoins at the first after.
+    fn scheduled(&mut self, frame: &WorldFrame) {
+        let (t, tick) = (frame.time_s, self.sc.time.tick_s);
+        for c in &self.sc.faults.crashes {
+            let down = |at: f64| self.sc.faults.down(c.robot, at);
+            let event = match (down(t - tick), down(t)) {
+                (false, true) => AgentEventKind::Lost,
+                (true, false) => AgentEventKind::Rejoined,
+                _ => continue,
+            };
+            // Two crashes of one robot may share a tick boundary: one event each.
+            if self.events.last().is_some_and(|e| e.robot == c.robot && e.event == event && e.time_s == t) {
+                continue;
             }
+            self.events.push(AgentEvent { robot: c.robot, event, time_s: t });
         }
+    }
+
+    /// Whether robot `robot` works at time `t`: its agent neither lost nor down by the
+    /// crash schedule.
+    pub(crate) fn in_service(&self, robot: u32, t: f64) -> bool {
+        !self.lost.contains(&robot) && !self.sc.faults.down(robot, t)
     }
 
     /// The simulator went before the run's end: the run fails, with the last frame seen.
@@ -287,8 +292,8 @@ impl Coordinator {
     /// heartbeat), the next density, and the summary when the run ends now.
     pub fn step(&mut self, frame: &WorldFrame) -> CoordinatorStep {
         self.last_frame = Some((frame.seq, frame.time_s));
-        if !self.restarting.is_empty() {
-            self.restarted(frame);
+        if !self.sc.faults.crashes.is_empty() {
+            self.scheduled(frame);
         }
         if self.summary.is_some() {
             return self.advance(frame, TaskKind::Done, None);

@@ -17,7 +17,7 @@ impl Coordinator {
         let me = frame.robot(robot);
         let phase = me.and_then(|r| r.phase);
         let (done, failed) = (phase == Some(Phase::Done), phase == Some(Phase::Failed));
-        let lost = self.lost.contains(&robot);
+        let lost = !self.in_service(robot, frame.time_s);
         if !(done || failed || lost || out_of_time) {
             let kind = self.current.clone();
             return self.advance(frame, kind, None);

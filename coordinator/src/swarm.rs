@@ -150,8 +150,8 @@ impl Coordinator {
     /// or down by the crash schedule. A dead robot no longer follows the density, and
     /// counting it in the mean (4.4) would pull the density towards where it stopped.
     /// Every robot when none is in service.
-    fn in_service<'a>(&'a self, frame: &'a WorldFrame) -> impl Iterator<Item = &'a RobotState> + Clone + 'a {
-        let serving = move |r: &&RobotState| !self.lost.contains(&r.id) && !self.sc.faults.down(r.id, frame.time_s);
+    fn swarm_robots<'a>(&'a self, frame: &'a WorldFrame) -> impl Iterator<Item = &'a RobotState> + Clone + 'a {
+        let serving = move |r: &&RobotState| self.in_service(r.id, frame.time_s);
         let any = frame.robots.iter().any(|r| serving(&r));
         frame.robots.iter().filter(move |r| !any || serving(r))
     }
@@ -165,7 +165,7 @@ impl Coordinator {
         let o = frame.objects.iter().find(|o| o.id == *object)?;
         let p_o = [o.pose.x, o.pose.y];
         let v_des = potential::direction(*targets.get(*active)?, p_o);
-        let robots = self.in_service(frame);
+        let robots = self.swarm_robots(frame);
         let m = if params.covering_mean {
             covering_mean(robots, p_o, v_des, &Field::thesis(*r_man), self.spread())
         } else {

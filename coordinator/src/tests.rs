@@ -262,6 +262,10 @@ fn a_lost_robot_leaves_the_swarm_mean_and_the_summary_lists_it() {
     // Down by the schedule from 0.05 s to 0.1 s: out of the mean for exactly those frames.
     sc.faults.crashes = vec![protocol::scenario::Crash { robot: 2, at_s: 0.05, restart_s: Some(0.1) }];
     let mut c = Coordinator::new(sc);
-    let means: Vec<[f64; 2]> = (0..3).map(|k| c.step(&at(k)).density.unwrap().mean).collect();
-    assert_eq!(means, vec![all, [-0.5, 0.1], all]);
+    c.step(&at(0));
+    c.on_agent(2, false); // the token's news, whenever it comes, is left to the schedule
+    let means: Vec<[f64; 2]> = (1..4).map(|k| c.step(&at(k)).density.unwrap().mean).collect();
+    assert_eq!(means, vec![[-0.5, 0.1], all, all]);
+    let ev: Vec<_> = c.events.iter().map(|e| (e.robot, e.event, e.time_s)).collect();
+    assert_eq!(ev, vec![(2, lost, 0.05), (2, back, 0.1)]);
 }

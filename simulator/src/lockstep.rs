@@ -103,6 +103,11 @@ impl Lockstep {
         }
     }
 
+    /// The tick open now.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
     /// Live robots that have not answered this tick.
     pub fn unanswered(&self) -> Vec<u32> {
         self.live.iter().filter(|r| !self.answered.contains(r)).copied().collect()

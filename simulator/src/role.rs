@@ -185,6 +185,11 @@ impl Simulator {
         };
         if let Err(why) = fits {
             self.rejects.reject(key, why);
+            // The acknowledgement of the tick just stepped on the timeout: late, but its
+            // version is the one in force now (else every later one would look unknown).
+            if why == Reject::StaleSeq && self.started && a.seq == self.lockstep.tick() {
+                self.task_version = a.task_version;
+            }
             return false;
         }
         self.acked = true;
@@ -209,7 +214,11 @@ impl Simulator {
         match role {
             "agent" => {
                 if let Ok(id) = id.parse::<u32>() {
-                    if (id as usize) < self.cmds.len() {
+                    // A crashed agent's token going is old news: the schedule dropped it at
+                    // its crash tick ([`Simulator::frame`]), and a late Delete must not
+                    // drop the fresh agent that may already be up.
+                    let crashed = !up && self.faults.down(id, self.plant.time_s());
+                    if (id as usize) < self.cmds.len() && !crashed {
                         self.lockstep.set_live(id, up);
                         if up {
                             self.agents.insert(id);
@@ -281,6 +290,11 @@ impl Simulator {
         let down = |r: u32| faults.down(r, t);
         let n = self.cmds.len() as u32;
         self.dropped_frames += (0..n).filter(|r| !down(*r) && lost_frame(*r)).count() as u64;
+        // A crash by the schedule drops its agent here, at its first tick, whenever its
+        // token's news comes: only a fresh agent's token makes it live again.
+        for r in (0..n).filter(|r| down(*r) && !faults.down(*r, t - self.tick_s)) {
+            self.lockstep.set_live(r, false);
+        }
         self.lockstep.begin(k, now, (0..n).filter(|r| down(*r) || lost_frame(*r)));
         if self.clock == Clock::Lockstep {
             for (r, c) in self.cmds.iter_mut().enumerate() {
@@ -347,6 +361,10 @@ impl Simulator {
         }
         if d == 0 {
             self.cmds = now_slots;
+        }
+        // Real time keeps the newest command: a lost one is counted once, then kept.
+        if self.clock == Clock::Realtime {
+            self.cmds.iter_mut().filter(|c| **c == Slot::Dropped).for_each(|c| *c = Slot::Keep);
         }
         (self.clock == Clock::Lockstep && self.lockstep.unanswered().is_empty())
             .then_some(self.last_answer_at - self.published_at)

@@ -20,6 +20,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
+fn scheduled_crash(sc: &Scenario, robot: u32) -> bool {
+    sc.faults.crashes.iter().any(|c| c.robot == robot)
+}
+
 /// Restarts an agent has left by the scenario's crash schedule.
 fn scheduled_restarts(sc: &Scenario, robot: u32) -> usize {
     sc.faults.crashes.iter().filter(|c| c.robot == robot && c.restart_s.is_some()).count()
@@ -91,7 +95,8 @@ pub(super) async fn run(
         ended += 1;
         let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
         match (r, agent) {
-            (Err(e), Some(id)) if w.summary_at.is_none() && !opts.fail_fast => {
+            // A crash the scenario schedules is no failure, even with --fail-fast.
+            (Err(e), Some(id)) if w.summary_at.is_none() && (!opts.fail_fast || scheduled_crash(sc, id)) => {
                 bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
                 if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
                     *left -= 1;
