@@ -1,6 +1,14 @@
-//! Real robots mapped to the simulator's topics (DESIGN.md §1): the robots' wire
-//! protocols as pure encoders and decoders, shared by the bridge's robot links and the
-//! simulator's virtual robots. So far: the e-puck2's WiFi packets ([`epuck2`]); the
-//! serial link, the NatNet motion capture and the bridge role are still to come (issue 14).
+//! Real robots in the lab (DESIGN.md §1): the robots' and the motion capture's wire
+//! protocols as pure encoders and decoders, shared by the bridge's links and the
+//! simulator's virtual lab; the lab file; and the bridge role's core ([`Bridge`]):
+//! motion-capture frames to world frames, agents' commands to wheel speeds, with the
+//! safety stops. No socket, no clock here: the shells in the `pushswarm` crate own them.
 
 pub mod epuck2;
+pub mod lab;
+pub mod natnet;
+pub mod role;
+pub mod sercom;
+
+pub use lab::Lab;
+pub use role::{Bridge, Stop, Wheels};

@@ -11,12 +11,14 @@ pub mod scenario;
 pub mod schemas;
 pub mod seq;
 pub mod summary;
+pub mod watchdog;
 
 pub use codec::{decode, encode, DecodeError, Reject, RejectCounter, Rejections, Validate};
 pub use messages::*;
 pub use scenario::Scenario;
 pub use seq::SeqWindow;
 pub use summary::{AgentEvent, AgentEventKind, Metrics, RunSummary, TargetResult, WALL_CLOCK_METRICS};
+pub use watchdog::Watchdog;
 
 /// How a run is paced (DESIGN.md §6); every role of a run uses the same.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

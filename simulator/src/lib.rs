@@ -12,8 +12,10 @@ pub mod mocap;
 pub mod plant;
 pub mod role;
 pub mod traction;
+pub mod virtual_lab;
 
 pub use lockstep::Lockstep;
 pub use mocap::Mocap;
 pub use plant::Plant;
 pub use role::Simulator;
+pub use virtual_lab::VirtualLab;

@@ -31,12 +31,13 @@
 //! simulator waits for the fresh agent ([`Simulator::awaiting`]), so crash runs are as
 //! deterministic as clean ones.
 
-use crate::lockstep::{Gate, Lockstep, Watchdog};
+use crate::lockstep::{Gate, Lockstep};
 use crate::{Mocap, Plant};
 use protocol::keys::Keys;
 use protocol::scenario::FaultsSpec;
 use protocol::{
-    Beacon, Clock, Phase, Reject, RejectCounter, RunSummary, Scenario, SimStats, TickAck, WheelCommand, WorldFrame,
+    Beacon, Clock, Phase, Reject, RejectCounter, RunSummary, Scenario, SimStats, TickAck, Watchdog, WheelCommand,
+    WorldFrame,
 };
 use std::collections::{BTreeSet, VecDeque};
 
