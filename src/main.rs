@@ -21,8 +21,8 @@ struct Bus {
     /// Run name: isolates concurrent runs on one router (`pushswarm/<run>/...`).
     #[arg(long)]
     run: String,
-    /// Router endpoint(s) to connect to.
-    #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT)]
+    /// Router endpoint(s) to connect to [default: tcp/127.0.0.1:7447].
+    #[arg(long)]
     connect: Vec<String>,
     /// Zenoh JSON5 config file (TLS, ACL, ...); the endpoints above are applied on top.
     #[arg(long)]
@@ -71,6 +71,15 @@ enum Cmd {
         /// lost agent loses its robot and the run goes on).
         #[arg(long)]
         fail_fast: bool,
+        /// A real lab: `pushswarm bridge` with this lab file in place of the simulator
+        /// (real time).
+        #[arg(long)]
+        lab: Option<PathBuf>,
+        /// Rehearse the lab: the simulator serves virtual e-puck2s and a NatNet server on
+        /// loopback, and the bridge runs in front of it (real time; the lab file and the
+        /// latency report land in the output folder).
+        #[arg(long)]
+        virtual_lab: bool,
     },
     /// Run a campaign: scenarios x seeds, into results.csv, a box plot and a table.
     Campaign {
@@ -103,10 +112,55 @@ enum Cmd {
         #[command(flatten)]
         bus: Bus,
     },
-    /// The physics plant.
+    /// The physics plant. With --virtual-lab it is the lab instead: every robot a
+    /// virtual e-puck2 (TCP) and the scene a NatNet 4.1 server, on the lab file's
+    /// addresses, for `pushswarm bridge` to run against; no Zenoh then.
+    ///
+    /// Example: `pushswarm simulator --scenario s.toml --virtual-lab --lab lab.toml`
     Simulator {
         #[command(flatten)]
         scenario: ScenarioArgs,
+        /// Serve the lab's protocols instead of publishing frames.
+        #[arg(long)]
+        virtual_lab: bool,
+        /// The lab file (default with --virtual-lab: everything on 127.0.0.1, NatNet on
+        /// port 11000, robot i on port 11001 + i).
+        #[arg(long, requires = "virtual_lab")]
+        lab: Option<PathBuf>,
+        /// Virtual lab: write what it measured (frames, commands, the NatNet frame →
+        /// wheel command latency) to this JSON file.
+        #[arg(long, requires = "virtual_lab")]
+        report: Option<PathBuf>,
+        /// Virtual lab: stop after this many seconds (default: when its clients leave).
+        #[arg(long, requires = "virtual_lab")]
+        for_s: Option<f64>,
+        /// Run name (`pushswarm/<run>/...`); needed unless --virtual-lab.
+        #[arg(long, required_unless_present = "virtual_lab")]
+        run: Option<String>,
+        /// Router endpoint(s) to connect to [default: tcp/127.0.0.1:7447].
+        #[arg(long)]
+        connect: Vec<String>,
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+        /// Real-time clock instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+    },
+    /// Real robots in place of the simulator: reads the motion capture (NatNet), publishes
+    /// frames, drives each robot over its link, stops every robot when its commands or
+    /// the motion capture stop. Real time.
+    ///
+    /// Example: `pushswarm bridge --scenario s.toml --lab lab.toml --run lab-1 --connect tcp/192.168.1.10:7447`
+    Bridge {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// The lab file: motion-capture server, rigid-body ids, robot links.
+        #[arg(long)]
+        lab: PathBuf,
+        /// Stamp each command with its motion-capture frame number in LED2's colour, so
+        /// the virtual lab can measure the frame → command latency.
+        #[arg(long)]
+        stamp_frames: bool,
         #[command(flatten)]
         bus: Bus,
     },
@@ -209,7 +263,9 @@ fn runtime() -> tokio::runtime::Runtime {
 }
 
 fn bus_opts(b: &Bus) -> BusOptions {
-    BusOptions { endpoints: b.connect.clone(), config_file: b.zenoh_config.clone() }
+    let endpoints =
+        if b.connect.is_empty() { vec![pushswarm::session::DEFAULT_ENDPOINT.to_string()] } else { b.connect.clone() };
+    BusOptions { endpoints, config_file: b.zenoh_config.clone() }
 }
 
 fn clock(b: &Bus) -> Clock {
@@ -269,7 +325,20 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     match Cli::parse().cmd {
-        Cmd::Run { scenario, out, seed, in_process, realtime, transport, listen, zenoh_config, run, fail_fast } => {
+        Cmd::Run {
+            scenario,
+            out,
+            seed,
+            in_process,
+            realtime,
+            transport,
+            listen,
+            zenoh_config,
+            run,
+            fail_fast,
+            lab,
+            virtual_lab,
+        } => {
             run_scenario(RunOptions {
                 scenario,
                 out,
@@ -283,6 +352,8 @@ fn main() -> ExitCode {
                 exe: None,
                 run,
                 fail_fast,
+                lab,
+                virtual_lab,
             })
         }
         Cmd::Demo { out, in_process } => {
@@ -309,12 +380,57 @@ fn main() -> ExitCode {
                 (agent_node::End::Lost(why) | agent_node::End::Failed(why), _) => Err(why.into()),
             }
         }),
-        Cmd::Simulator { scenario, bus } => match load(&scenario.scenario, scenario.seed) {
+        Cmd::Simulator { scenario, virtual_lab: true, lab, report, for_s, .. } => {
+            match load(&scenario.scenario, scenario.seed) {
+                Ok(sc) => {
+                    let lab = match lab {
+                        Some(p) => match bridge::Lab::load(&p) {
+                            Ok(l) => l,
+                            Err(e) => return fail(e),
+                        },
+                        None => bridge::Lab::loopback(&sc, pushswarm::roles::virtual_lab_node::DEFAULT_BASE_PORT),
+                    };
+                    let opts = pushswarm::roles::virtual_lab_node::Options { report, for_s };
+                    match runtime().block_on(pushswarm::roles::virtual_lab_node::run(sc, lab, opts)) {
+                        Ok(r) => {
+                            println!(
+                                "virtual lab: {} frames, {} commands; NatNet frame -> wheel command latency: median {:.1} ms, p99 {:.1} ms ({} samples)",
+                                r.frames, r.commands, r.latency_median_ms, r.latency_p99_ms, r.latency_samples
+                            );
+                            ExitCode::SUCCESS
+                        }
+                        Err(e) => fail(e),
+                    }
+                }
+                Err(c) => c,
+            }
+        }
+        Cmd::Simulator { run: None, .. } => fail("simulator: --run is required (or --virtual-lab)"),
+        Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, realtime, .. } => match load(
+            &scenario.scenario,
+            scenario.seed,
+        ) {
             Ok(sc) => role(async {
+                let bus = Bus { run, connect, zenoh_config, realtime };
                 let keys = Keys::new(&bus.run)?;
                 let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
                 simulator_node::run(s, keys, sc, clock(&bus)).await
             }),
+            Err(c) => c,
+        },
+        Cmd::Bridge { scenario, lab, stamp_frames, bus } => match load(&scenario.scenario, scenario.seed) {
+            Ok(sc) => {
+                let lab = match bridge::Lab::load(&lab) {
+                    Ok(l) => l,
+                    Err(e) => return fail(e),
+                };
+                role(async {
+                    let keys = Keys::new(&bus.run)?;
+                    let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
+                    let opts = pushswarm::roles::bridge_node::Options { stamp_frames };
+                    pushswarm::roles::bridge_node::run(s, keys, sc, lab, opts).await
+                })
+            }
             Err(c) => c,
         },
         Cmd::Coordinator { scenario, bus } => match load(&scenario.scenario, scenario.seed) {

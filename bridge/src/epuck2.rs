@@ -231,6 +231,20 @@ impl Sensors {
     }
 }
 
+/// LED2's colour that stamps motion-capture frame `n` into a command (r = n mod 100,
+/// g = ⌊n/100⌋ mod 100, b = 1): what `pushswarm bridge --stamp-frames` sends, so the
+/// virtual lab can time a command from the frame it answers.
+pub fn latency_stamp(n: i32) -> [u8; 3] {
+    let n = n.rem_euclid(10_000);
+    [(n % 100) as u8, (n / 100) as u8, 1]
+}
+
+/// The frame number mod 10 000 a command is stamped with, if it is.
+pub fn read_latency_stamp(c: &Command) -> Option<i32> {
+    let [r, g, b] = c.rgb[0];
+    (b == 1 && r < 100 && g < 100).then_some(i32::from(r) + 100 * i32::from(g))
+}
+
 /// Writes consecutive fields into a packet.
 struct Writer<'a> {
     b: &'a mut [u8],

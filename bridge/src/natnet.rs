@@ -15,7 +15,7 @@ use natnet::{
 };
 use protocol::Pose2;
 
-pub use natnet::{HEADER_LEN, NAT_FRAMEOFDATA};
+pub use natnet::{HEADER_LEN, NAT_FRAMEOFDATA, NAT_MODELDEF, NAT_SERVERINFO};
 
 /// The protocol version served and expected.
 pub const VERSION: Version = Version::V4_1;
@@ -86,6 +86,25 @@ pub fn from_motive(p: [f32; 3], q: [f32; 4], up: UpAxis) -> (Pose2, f64) {
         UpAxis::Y => (Pose2::new(p[0], -p[2], (-fx[2]).atan2(fx[0])), p[1]),
         UpAxis::Z => (Pose2::new(p[0], p[1], fx[1].atan2(fx[0])), p[2]),
     }
+}
+
+/// The client's CONNECT, as the vendor's SDK sends it: a 270-byte options block that
+/// asks for bitstream 4.1.
+pub fn connect_request() -> Vec<u8> {
+    match natnet::command::connect_request_with(natnet::command::ConnectOptions::requesting(VERSION)) {
+        Ok(r) => r.as_bytes().to_vec(),
+        Err(_) => vec![0, 0, 0, 0],
+    }
+}
+
+/// The client's keep-alive (id 10, empty).
+pub fn keepalive_request() -> [u8; HEADER_LEN] {
+    natnet::command::keepalive_datagram()
+}
+
+/// The client's goodbye (id 9, empty).
+pub fn disconnect_request() -> [u8; HEADER_LEN] {
+    natnet::command::disconnect_datagram()
 }
 
 /// What a client sent to the server's command port.

@@ -45,18 +45,6 @@ pub struct VirtualLab {
     pub bad_packets: u64,
 }
 
-/// Decodes a latency stamp from LED2's colour.
-pub fn stamp_of(c: &Command) -> Option<i32> {
-    let [r, g, b] = c.rgb[0];
-    (b == 1 && r < 100 && g < 100).then_some(i32::from(r) + 100 * i32::from(g))
-}
-
-/// LED2's colour that stamps mocap frame `n`.
-pub fn stamp(n: i32) -> [u8; 3] {
-    let n = n.rem_euclid(10_000);
-    [(n % 100) as u8, (n / 100) as u8, 1]
-}
-
 impl VirtualLab {
     /// The lab's robots must all be e-puck2s on WiFi (what the virtual lab serves).
     pub fn new(scenario: &Scenario, lab: &Lab) -> Result<Self, String> {
@@ -119,7 +107,7 @@ impl VirtualLab {
             let rad = |s: i16| f64::from(s) * std::f64::consts::TAU / self.steps_per_rev;
             self.plant.set_command(robot as u32, rad(self.speeds[robot][0]), rad(self.speeds[robot][1]));
         }
-        if let Some(s) = stamp_of(&c).filter(|s| self.last_stamp[robot] != Some(*s)) {
+        if let Some(s) = epuck2::read_latency_stamp(&c).filter(|s| self.last_stamp[robot] != Some(*s)) {
             self.last_stamp[robot] = Some(s);
             if let Some((_, t)) = self.sent.iter().rev().find(|(n, _)| n.rem_euclid(10_000) == s) {
                 self.latencies_ms.push((now - t) * 1e3);

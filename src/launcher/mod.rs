@@ -53,6 +53,13 @@ pub struct RunOptions {
     /// End the run when any role process fails, an agent included (the default is to
     /// report a lost agent and go on without its robot).
     pub fail_fast: bool,
+    /// A real lab: `pushswarm bridge` with this lab file instead of the simulator (real
+    /// time; the robots and the motion capture must be up).
+    pub lab: Option<PathBuf>,
+    /// A virtual lab: the simulator serving the lab's protocols on loopback
+    /// (`lab.toml` and `virtual_lab.json` in the output folder) and the bridge in
+    /// front of it, in real time.
+    pub virtual_lab: bool,
 }
 
 /// A finished run.

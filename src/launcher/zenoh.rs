@@ -41,6 +41,46 @@ fn role_args(keys_run: &str, endpoint: &str, zcfg: &Option<PathBuf>, realtime: b
     a
 }
 
+/// What provides the bodies: the simulator, a real lab's bridge, or the bridge in front
+/// of the simulator's virtual lab.
+enum Plant {
+    Simulator,
+    Lab(PathBuf),
+    VirtualLab { lab: PathBuf, report: PathBuf },
+}
+
+impl Plant {
+    fn of(opts: &RunOptions, sc: &Scenario, out: &Path) -> Result<Plant, LaunchError> {
+        if opts.virtual_lab && opts.lab.is_some() {
+            return Err(LaunchError::Other("--virtual-lab and --lab exclude each other".into()));
+        }
+        if let Some(l) = &opts.lab {
+            let lab = bridge::Lab::load(l).map_err(|e| LaunchError::Other(e.to_string()))?;
+            lab.check(sc)?;
+            return Ok(Plant::Lab(l.clone()));
+        }
+        if !opts.virtual_lab {
+            return Ok(Plant::Simulator);
+        }
+        // Free loopback ports: one UDP for NatNet, one TCP per robot.
+        let mut lab = bridge::Lab::loopback(sc, 0);
+        let udp = std::net::UdpSocket::bind("127.0.0.1:0").map_err(other("cannot find a free port"))?;
+        lab.mocap.server = udp.local_addr().map_err(other("cannot find a free port"))?;
+        let mut held = Vec::new();
+        for r in &mut lab.robots {
+            let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(other("cannot find a free port"))?;
+            r.link = bridge::lab::Link::Wifi(l.local_addr().map_err(other("cannot find a free port"))?);
+            held.push(l);
+        }
+        let path = out.join("lab.toml");
+        std::fs::write(&path, lab.to_toml()).map_err(other("cannot write lab.toml"))?;
+        Ok(Plant::VirtualLab { lab: path, report: out.join("virtual_lab.json") })
+    }
+    fn is_lab(&self) -> bool {
+        !matches!(self, Plant::Simulator)
+    }
+}
+
 /// Starts the router and the roles, records until the summary and the simulator's report.
 pub(super) async fn run(
     opts: &RunOptions,
@@ -55,7 +95,13 @@ pub(super) async fn run(
         None => free_loopback_endpoint()?,
     };
     let bus_opts = BusOptions { endpoints: vec![endpoint.clone()], config_file: opts.zenoh_config.clone() };
-    let clock = if opts.realtime { Clock::Realtime } else { Clock::Lockstep };
+    let out = scenario_copy.parent().unwrap_or(Path::new("."));
+    let plant = Plant::of(opts, sc, out)?;
+    if plant.is_lab() && opts.in_process {
+        return Err(LaunchError::Other("a lab run (--lab, --virtual-lab) runs one process per role; drop --in-process".into()));
+    }
+    let realtime = opts.realtime || plant.is_lab();
+    let clock = if realtime { Clock::Realtime } else { Clock::Lockstep };
 
     let router = bus::router(&bus_opts).await.map_err(other("router"))?;
     let rec_session = bus::client(&bus_opts).await.map_err(other("recorder session"))?;
@@ -73,13 +119,13 @@ pub(super) async fn run(
         Some(e) => e.clone(),
         None => std::env::current_exe().map_err(other("cannot find the pushswarm executable"))?,
     };
-    let common = role_args(run, &endpoint, &opts.zenoh_config, opts.realtime);
+    let common = role_args(run, &endpoint, &opts.zenoh_config, realtime);
     if opts.in_process {
         processes = 1;
         spawn_in_process(sc, keys, &bus_opts, clock, &tx).await?;
     } else {
-        processes = 3 + n as u32;
-        spawn_processes(&exe, &common, sc, scenario_copy, &tx)?;
+        processes = 3 + n as u32 + u32::from(matches!(plant, Plant::VirtualLab { .. }));
+        spawn_processes(&exe, &common, sc, scenario_copy, &plant, &tx)?;
     }
     let mut restarts_left: Vec<usize> =
         (0..n as u32).map(|r| if opts.in_process { 0 } else { scheduled_restarts(sc, r) }).collect();
@@ -87,10 +133,10 @@ pub(super) async fn run(
     let bar = progress_bar(opts.progress, sc)?;
     // Generous wall-clock bound: start-up, plus every tick waiting out its timeout in the
     // worst case would be far more; a hung run is caught by the roles' own timeouts.
-    let wall_limit = Duration::from_secs_f64(120.0 + if opts.realtime { 1.5 } else { 10.0 } * sc.time.limit_s);
+    let wall_limit = Duration::from_secs_f64(120.0 + if realtime { 1.5 } else { 10.0 } * sc.time.limit_s);
     let mut ended = 0usize;
     // Coordinator, simulator and one agent per robot, in any layout (and each restart).
-    let mut roles = 2 + n;
+    let mut roles = 2 + n + usize::from(matches!(plant, Plant::VirtualLab { .. }));
     let watched = watch(&mut rx, &mut recorder, keys, &bar, wall_limit, |w, t, name, r| {
         ended += 1;
         let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
@@ -120,6 +166,25 @@ pub(super) async fn run(
     })
     .await;
     let (failure, wall_s) = watched?;
+    if let Plant::VirtualLab { report, .. } = &plant {
+        // The virtual lab ends once the bridge has left; its report is then final.
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+        while let Ok(Some(ev)) = tokio::time::timeout_at(deadline, rx.recv()).await {
+            if matches!(&ev, Event::RoleEnded(name, _) if name == "virtual lab") {
+                break;
+            }
+        }
+        if let Ok(r) = std::fs::read_to_string(report) {
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&r) {
+                println!(
+                    "virtual lab: NatNet frame -> wheel command on the robot's socket: median {:.1} ms, p99 {:.1} ms ({} commands)",
+                    v["latency_median_ms"].as_f64().unwrap_or(f64::NAN),
+                    v["latency_p99_ms"].as_f64().unwrap_or(f64::NAN),
+                    v["latency_samples"]
+                );
+            }
+        }
+    }
     // Let the roles see the summary and leave; children left over are killed on drop.
     drop(rec_session);
     drop(router);
@@ -166,15 +231,37 @@ fn spawn_processes(
     common: &[String],
     sc: &Scenario,
     scenario_copy: &Path,
+    plant: &Plant,
     tx: &mpsc::UnboundedSender<Event>,
 ) -> Result<(), LaunchError> {
     let seed = sc.seed.to_string();
     let file = scenario_copy.display().to_string();
-    for role in ["coordinator", "simulator"] {
-        let mut args: Vec<String> =
-            [role, "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect();
-        args.extend(common.iter().cloned());
-        spawn_role(exe, role.to_string(), args, tx)?;
+    let base = |role: &str| -> Vec<String> {
+        [role, "--scenario", &file, "--seed", &seed].iter().map(|s| s.to_string()).collect()
+    };
+    let with_bus = |mut a: Vec<String>| {
+        a.extend(common.iter().cloned());
+        a
+    };
+    spawn_role(exe, "coordinator".into(), with_bus(base("coordinator")), tx)?;
+    match plant {
+        Plant::Simulator => spawn_role(exe, "simulator".into(), with_bus(base("simulator")), tx)?,
+        Plant::Lab(lab) => {
+            let mut a = base("bridge");
+            a.extend(["--lab".into(), lab.display().to_string()]);
+            spawn_role(exe, "bridge".into(), with_bus(a), tx)?;
+        }
+        Plant::VirtualLab { lab, report } => {
+            let mut a = base("simulator");
+            a.extend(["--virtual-lab", "--lab"].map(String::from));
+            a.push(lab.display().to_string());
+            a.push("--report".into());
+            a.push(report.display().to_string());
+            spawn_role(exe, "virtual lab".into(), a, tx)?;
+            let mut a = base("bridge");
+            a.extend(["--lab".into(), lab.display().to_string(), "--stamp-frames".into()]);
+            spawn_role(exe, "bridge".into(), with_bus(a), tx)?;
+        }
     }
     for i in 0..sc.robots.len() as u32 {
         spawn_agent(exe, common, i, tx)?;

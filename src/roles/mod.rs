@@ -1,10 +1,34 @@
 //! The thin shells: each role's pure logic driven by Zenoh messages.
 
 pub mod agent_node;
+pub mod bridge_node;
 pub mod coordinator_node;
+pub mod links;
 pub mod simulator_node;
+pub mod virtual_lab_node;
 
 pub use protocol::Clock;
 
 /// How long roles wait for each other at start-up.
 pub const STARTUP_PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM: what the bridge and the virtual lab stop on.
+pub async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            },
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
