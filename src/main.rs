@@ -338,24 +338,22 @@ fn main() -> ExitCode {
             fail_fast,
             lab,
             virtual_lab,
-        } => {
-            run_scenario(RunOptions {
-                scenario,
-                out,
-                seed,
-                in_process,
-                realtime,
-                transport,
-                listen,
-                zenoh_config,
-                progress: true,
-                exe: None,
-                run,
-                fail_fast,
-                lab,
-                virtual_lab,
-            })
-        }
+        } => run_scenario(RunOptions {
+            scenario,
+            out,
+            seed,
+            in_process,
+            realtime,
+            transport,
+            listen,
+            zenoh_config,
+            progress: true,
+            exe: None,
+            run,
+            fail_fast,
+            lab,
+            virtual_lab,
+        }),
         Cmd::Demo { out, in_process } => {
             let out = out.unwrap_or_else(|| launcher::default_out("demo"));
             match launcher::write_demo(&out) {
@@ -406,18 +404,17 @@ fn main() -> ExitCode {
             }
         }
         Cmd::Simulator { run: None, .. } => fail("simulator: --run is required (or --virtual-lab)"),
-        Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, realtime, .. } => match load(
-            &scenario.scenario,
-            scenario.seed,
-        ) {
-            Ok(sc) => role(async {
-                let bus = Bus { run, connect, zenoh_config, realtime };
-                let keys = Keys::new(&bus.run)?;
-                let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
-                simulator_node::run(s, keys, sc, clock(&bus)).await
-            }),
-            Err(c) => c,
-        },
+        Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, realtime, .. } => {
+            match load(&scenario.scenario, scenario.seed) {
+                Ok(sc) => role(async {
+                    let bus = Bus { run, connect, zenoh_config, realtime };
+                    let keys = Keys::new(&bus.run)?;
+                    let s = pushswarm::bus::client(&bus_opts(&bus)).await?;
+                    simulator_node::run(s, keys, sc, clock(&bus)).await
+                }),
+                Err(c) => c,
+            }
+        }
         Cmd::Bridge { scenario, lab, stamp_frames, bus } => match load(&scenario.scenario, scenario.seed) {
             Ok(sc) => {
                 let lab = match bridge::Lab::load(&lab) {

@@ -105,8 +105,14 @@ fn oracle(script: &str, args: &[String], env: &[(&str, &str)]) -> serde_json::Va
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{script} {args:?}: {}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
-    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap_or_else(|| panic!("no JSON from {script}: {stdout}"));
+    assert!(
+        out.status.success(),
+        "{script} {args:?}: {}\n{stdout}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line =
+        stdout.lines().rev().find(|l| l.starts_with('{')).unwrap_or_else(|| panic!("no JSON from {script}: {stdout}"));
     serde_json::from_str(line).unwrap()
 }
 
@@ -120,7 +126,10 @@ fn check_bodies(got: &serde_json::Value, client: &str) {
     let bodies = got["bodies"].as_array().unwrap_or_else(|| panic!("{client}: {got}"));
     for (i, pose) in POSES.iter().enumerate() {
         let id = i as i64 + 1;
-        let b = bodies.iter().find(|b| b["id"].as_i64() == Some(id)).unwrap_or_else(|| panic!("{client}: no body {id}: {got}"));
+        let b = bodies
+            .iter()
+            .find(|b| b["id"].as_i64() == Some(id))
+            .unwrap_or_else(|| panic!("{client}: no body {id}: {got}"));
         let (p, q) = (&b["pos"], &b["rot"]);
         let want_p = [pose[0], 0.0, -pose[1]];
         for k in 0..3 {
@@ -154,7 +163,8 @@ fn pypi_natnet_clients_receive_our_rigid_bodies() {
     }
     let mc = virtual_lab(tmp.path(), true);
     let (server, group) = (mc.lab.mocap.server.port().to_string(), mc.lab.mocap.multicast.unwrap());
-    let got = oracle("natnet_clients.py", &["natnet".into(), server, group.ip().to_string(), group.port().to_string()], &[]);
+    let got =
+        oracle("natnet_clients.py", &["natnet".into(), server, group.ip().to_string(), group.port().to_string()], &[]);
     check_bodies(&got, "natnet (multicast)");
 }
 
@@ -184,5 +194,8 @@ fn unifr_api_epuck_drives_a_virtual_robot_and_reads_its_sensors() {
     let heading = 2.0 * qy.atan2(qw);
     let turned = (heading - FRAC_PI_2 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let omega = 2.0 * (212.0 * std::f64::consts::TAU / 1000.0) * 0.0205 / 0.053;
-    assert!(turned < -0.5 * omega * dt && turned > -1.3 * omega * dt, "turned {turned:.3} rad in {dt:.2} s (ω ≈ {omega:.2})");
+    assert!(
+        turned < -0.5 * omega * dt && turned > -1.3 * omega * dt,
+        "turned {turned:.3} rad in {dt:.2} s (ω ≈ {omega:.2})"
+    );
 }

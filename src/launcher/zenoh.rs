@@ -98,7 +98,9 @@ pub(super) async fn run(
     let out = scenario_copy.parent().unwrap_or(Path::new("."));
     let plant = Plant::of(opts, sc, out)?;
     if plant.is_lab() && opts.in_process {
-        return Err(LaunchError::Other("a lab run (--lab, --virtual-lab) runs one process per role; drop --in-process".into()));
+        return Err(LaunchError::Other(
+            "a lab run (--lab, --virtual-lab) runs one process per role; drop --in-process".into(),
+        ));
     }
     let realtime = opts.realtime || plant.is_lab();
     let clock = if realtime { Clock::Realtime } else { Clock::Lockstep };

@@ -102,7 +102,14 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
         senders.push(tx);
         states.push(st);
     }
-    let shared = Arc::new(Mutex::new(Shared { core, links: senders, t0: Instant::now(), stamp: opts.stamp_frames, frame_pub: None, natnet: None }));
+    let shared = Arc::new(Mutex::new(Shared {
+        core,
+        links: senders,
+        t0: Instant::now(),
+        stamp: opts.stamp_frames,
+        frame_pub: None,
+        natnet: None,
+    }));
     let result = serve(&s, &keys, &scenario, &lab, shared.clone()).await;
     // Whatever ended the run: every robot stopped, the stop sent, the links closed.
     {
@@ -130,7 +137,13 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     Ok(stats)
 }
 
-async fn serve(s: &Session, keys: &Keys, scenario: &Scenario, lab: &Lab, shared: Arc<Mutex<Shared>>) -> Result<(), Error> {
+async fn serve(
+    s: &Session,
+    keys: &Keys,
+    scenario: &Scenario,
+    lab: &Lab,
+    shared: Arc<Mutex<Shared>>,
+) -> Result<(), Error> {
     let wake = Arc::new(Notify::new());
     let (t, w) = (shared.clone(), wake.clone());
     let _cmds = s
@@ -262,7 +275,8 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
     let mut warned = false;
     loop {
         if last_sent.elapsed() >= Duration::from_secs(1) {
-            let msg = if connected && last_frame.elapsed() < Duration::from_secs(1) { &keepalive[..] } else { &connect[..] };
+            let msg =
+                if connected && last_frame.elapsed() < Duration::from_secs(1) { &keepalive[..] } else { &connect[..] };
             let _ = cmd.send_to(msg, m.server).await;
             last_sent = Instant::now();
             if !connected && !warned && last_frame.elapsed() > Duration::from_secs(5) {

@@ -122,7 +122,14 @@ async fn closed_within(rx: &mut watch::Receiver<Command>, d: Duration) -> bool {
 
 /// Drives one robot over a serial device until `rx`'s sender is dropped; blocking
 /// (the `serialport` crate), so it runs on a thread of its own.
-pub fn serial(robot: u32, device: String, baud: u32, model: Model, rx: watch::Receiver<Command>, state: Arc<LinkState>) {
+pub fn serial(
+    robot: u32,
+    device: String,
+    baud: u32,
+    model: Model,
+    rx: watch::Receiver<Command>,
+    state: Arc<LinkState>,
+) {
     use std::io::{Read, Write};
     let mut rx = rx;
     loop {

@@ -99,7 +99,8 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
         idle_since: None,
         frames: 0,
     }));
-    let udp = Arc::new(UdpSocket::bind(lab.mocap.server).await.map_err(|e| format!("NatNet {}: {e}", lab.mocap.server))?);
+    let udp =
+        Arc::new(UdpSocket::bind(lab.mocap.server).await.map_err(|e| format!("NatNet {}: {e}", lab.mocap.server))?);
     for (i, r) in lab.robots.iter().enumerate() {
         if let Link::Wifi(addr) = r.link {
             let l = TcpListener::bind(addr).await.map_err(|e| format!("robot {} at {addr}: {e}", r.id))?;
@@ -156,7 +157,9 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
             let _ = udp.send_to(&datagram, a).await;
         }
         let g = lock(&shared);
-        if g.idle_since.is_some_and(|t| t.elapsed() >= IDLE_END) || opts.for_s.is_some_and(|s| started.elapsed().as_secs_f64() >= s) {
+        if g.idle_since.is_some_and(|t| t.elapsed() >= IDLE_END)
+            || opts.for_s.is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+        {
             break;
         }
         if last_report.elapsed() >= Duration::from_secs(1) {
