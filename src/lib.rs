@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod harness;
 pub mod launcher;
 pub mod line_tracking;
+pub mod live;
 pub mod plot;
 pub mod recorder;
 pub mod replay;

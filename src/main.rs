@@ -80,6 +80,10 @@ enum Cmd {
         /// latency report land in the output folder).
         #[arg(long)]
         virtual_lab: bool,
+        /// Serve a live Foxglove view of the run on host:port (e.g. 127.0.0.1:8765):
+        /// the 3D scene and every message, on topics without the run's name.
+        #[arg(long)]
+        foxglove: Option<String>,
     },
     /// Run a campaign: scenarios x seeds, into results.csv, a box plot and a table.
     Campaign {
@@ -246,6 +250,9 @@ enum Cmd {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// Serve a live Foxglove view on host:port (e.g. 127.0.0.1:8765).
+        #[arg(long)]
+        foxglove: Option<String>,
     },
     /// Write the JSON Schemas of every message, of the resolved scenario and of the
     /// scenario file into a folder (one `<Name>.json` each).
@@ -338,6 +345,7 @@ fn main() -> ExitCode {
             fail_fast,
             lab,
             virtual_lab,
+            foxglove,
         } => run_scenario(RunOptions {
             scenario,
             out,
@@ -353,6 +361,7 @@ fn main() -> ExitCode {
             fail_fast,
             lab,
             virtual_lab,
+            foxglove,
         }),
         Cmd::Demo { out, in_process } => {
             let out = out.unwrap_or_else(|| launcher::default_out("demo"));
@@ -504,12 +513,13 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Cmd::Plan { scenario, from } => plan(&scenario, from),
-        Cmd::Record { run, connect, zenoh_config, out } => {
+        Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {
                 run,
                 bus: BusOptions { endpoints: connect, config_file: zenoh_config },
                 out,
                 progress: true,
+                foxglove,
             };
             finished(runtime().block_on(launcher::record(opts)))
         }

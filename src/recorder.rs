@@ -76,6 +76,11 @@ fn schema(kind: Kind) -> Option<(String, Vec<u8>)> {
     Some((protocol::schemas::name(short), serde_json::to_vec(&s).ok()?))
 }
 
+/// The scene channel's schema, for the live view.
+fn scene_schema() -> Option<(String, Vec<u8>)> {
+    Some((scene::SCHEMA_NAME.to_string(), serde_json::to_vec(&scene::schema()).ok()?))
+}
+
 /// A message the recorder took in, decoded once.
 enum Decoded {
     Frame(WorldFrame),
@@ -109,6 +114,12 @@ pub struct Recorder {
     /// Robots whose newest status says they are done (`arrived`).
     pub arrived: Vec<bool>,
     pub rejected: protocol::RejectCounter,
+    /// The live view, fed what the file gets (and the static scene again every second,
+    /// for viewers that connect late).
+    live: Option<crate::live::LiveView>,
+    static_scene: Vec<u8>,
+    goals: Option<Vec<u8>>,
+    last_static: Instant,
 }
 
 fn ns(t: f64) -> u64 {
@@ -150,10 +161,44 @@ impl Recorder {
             frame_seqs: Default::default(),
             arrived: vec![false; scenario.robots.len()],
             rejected: Default::default(),
+            live: None,
+            static_scene: serde_json::to_vec(&scene::static_scene(scenario))?,
+            goals: None,
+            last_static: Instant::now(),
         };
-        let stat = serde_json::to_vec(&scene::static_scene(scenario))?;
+        let stat = r.static_scene.clone();
         r.write(scene, 0, &stat)?;
         Ok(r)
+    }
+
+    /// Feeds a live view from now on.
+    pub fn attach_live(&mut self, live: crate::live::LiveView) {
+        self.live = Some(live);
+        self.live_static();
+    }
+
+    /// The live view, to stop it at the run's end.
+    pub fn take_live(&mut self) -> Option<crate::live::LiveView> {
+        self.live.take()
+    }
+
+    fn live_static(&mut self) {
+        if let Some(l) = &mut self.live {
+            for s in std::iter::once(&self.static_scene).chain(&self.goals) {
+                l.log(scene::TOPIC, scene_schema, s);
+            }
+        }
+        self.last_static = Instant::now();
+    }
+
+    /// One scene message into the file and the live view.
+    fn scene_out(&mut self, t: u64, s: &serde_json::Value) -> Result<(), Error> {
+        let bytes = serde_json::to_vec(s)?;
+        self.write(self.scene, t, &bytes)?;
+        if let Some(l) = &mut self.live {
+            l.log(scene::TOPIC, scene_schema, &bytes);
+        }
+        Ok(())
     }
 
     fn write(&mut self, channel: u16, t: u64, data: &[u8]) -> Result<(), Error> {
@@ -239,6 +284,9 @@ impl Recorder {
         let t = ns(time_s);
         let ch = self.channel(key, kind)?;
         self.write(ch, t, payload)?;
+        if let Some(l) = &mut self.live {
+            l.log(key, || schema(kind), payload);
+        }
         match msg {
             Decoded::Frame(f) => {
                 self.frames += 1;
@@ -253,20 +301,20 @@ impl Recorder {
                         tr.push([o.pose.x, o.pose.y, o.pose.theta]);
                     }
                 }
-                let s = serde_json::to_vec(&scene::bodies(&self.scenario, &self.outlines, &f))?;
-                self.write(self.scene, t, &s)?;
+                let s = scene::bodies(&self.scenario, &self.outlines, &f);
+                self.scene_out(t, &s)?;
             }
             Decoded::Task(task) => {
                 if self.last_task.as_ref() != Some(&task.kind) {
                     if let Some(g) = scene::goals(&task.kind, task.time_s) {
-                        self.write(self.scene, t, &serde_json::to_vec(&g)?)?;
+                        self.goals = Some(serde_json::to_vec(&g)?);
+                        self.scene_out(t, &g)?;
                     }
                     self.last_task = Some(task.kind);
                 }
             }
             Decoded::Density(d) => {
-                let s = serde_json::to_vec(&scene::density(&d))?;
-                self.write(self.scene, t, &s)?;
+                self.scene_out(t, &scene::density(&d))?;
             }
             Decoded::Status(s) => {
                 if let Some(a) = self.arrived.get_mut(s.robot as usize) {
@@ -274,6 +322,7 @@ impl Recorder {
                 }
                 if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
                     if self.trajectories.references.last() != Some(&plan) {
+                        self.scene_out(t, &scene::plan(s.robot, &plan, s.time_s))?;
                         self.trajectories.references.push(plan);
                     }
                 }
@@ -284,6 +333,9 @@ impl Recorder {
         }
         if self.last_flush.elapsed() >= Duration::from_secs(1) {
             self.flush()?;
+        }
+        if self.live.is_some() && self.last_static.elapsed() >= Duration::from_secs(1) {
+            self.live_static();
         }
         Ok(())
     }

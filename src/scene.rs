@@ -177,3 +177,10 @@ pub fn bodies(sc: &Scenario, outlines: &[Vec<P2>], f: &WorldFrame) -> Value {
         entity("objects", f.time_s, json!({"lines": lines}))
     ]})
 }
+
+/// A robot's planned path for the object (its current plan), as a line on the floor.
+pub fn plan(robot: u32, plan: &[P2], t: f64) -> Value {
+    let mut line = line_loop(plan, 0.003, rgba(0.95, 0.75, 0.1, 0.9), 0.005);
+    line["type"] = json!(0); // LINE_STRIP
+    json!({"deletions": [], "entities": [entity(&format!("plan/{robot}"), t, json!({"lines": [line]}))]})
+}

@@ -271,7 +271,8 @@ mod tests {
         let forward = [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)];
         assert!((forward[2] + 1.0).abs() < 1e-6 && forward[0].abs() < 1e-6, "{forward:?}");
         for up in [UpAxis::Y, UpAxis::Z] {
-            for th in [-3.1, -1.5707963, -0.3, 0.0, 0.7, 1.5707963, 3.1] {
+            let right = std::f64::consts::FRAC_PI_2;
+            for th in [-3.1, -right, -0.3, 0.0, 0.7, right, 3.1] {
                 let pose = Pose2::new(-0.4, 0.9, th);
                 let (p, q) = to_motive(pose, 0.0, up);
                 close(from_motive(p, q, up).0, pose);

@@ -94,8 +94,7 @@ impl Robot {
     pub fn feed(&mut self, bytes: &[u8]) -> Vec<u8> {
         self.pending.extend_from_slice(bytes);
         let mut out = Vec::new();
-        loop {
-            let Some(&c) = self.pending.first() else { break };
+        while let Some(&c) = self.pending.first() {
             let args = match c {
                 SET_SPEED => 4,
                 SET_ACTUATORS => 19,

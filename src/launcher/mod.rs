@@ -60,6 +60,8 @@ pub struct RunOptions {
     /// (`lab.toml` and `virtual_lab.json` in the output folder) and the bridge in
     /// front of it, in real time.
     pub virtual_lab: bool,
+    /// Serve a live Foxglove view of the run on this `host:port` (e.g. 127.0.0.1:8765).
+    pub foxglove: Option<String>,
 }
 
 /// A finished run.
@@ -142,8 +144,9 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     }
     let run = opts.run.clone().unwrap_or_else(|| run_name(&sc.name));
     let keys = Keys::new(&run)?;
-    let recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
-    let ran = match opts.transport {
+    let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
+    attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
+    let mut ran = match opts.transport {
         Transport::Zenoh => zenoh::run(&opts, &sc, &keys, &scenario_copy, recorder).await?,
         Transport::None => {
             if opts.realtime {
@@ -155,7 +158,24 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
                 .map_err(other("the harness thread"))??
         }
     };
+    if let Some(l) = ran.recorder.take_live() {
+        l.stop().await;
+    }
     outputs::write(&sc, &run, &out, ran)
+}
+
+/// Starts a live Foxglove view on `addr`, if given, fed by the recorder.
+async fn attach_live(recorder: &mut Recorder, addr: Option<&str>, root: &str) -> Result<(), LaunchError> {
+    if let Some(addr) = addr {
+        let live = crate::live::LiveView::start(addr, root).await?;
+        eprintln!(
+            "live view: open Foxglove on ws://{}:{} (layout: foxglove/pushswarm-layout.json)",
+            crate::live::parse_addr(addr)?.0,
+            live.port()
+        );
+        recorder.attach_live(live);
+    }
+    Ok(())
 }
 
 /// `--transport none`: the harness in this thread, every message into the recorder.

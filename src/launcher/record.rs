@@ -23,6 +23,8 @@ pub struct RecordOptions {
     pub bus: BusOptions,
     pub out: PathBuf,
     pub progress: bool,
+    /// Serve a live Foxglove view on this `host:port`.
+    pub foxglove: Option<String>,
 }
 
 /// Records run `opts.run` until it ends (or Ctrl-C) and writes its outputs.
@@ -39,6 +41,7 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     let json = serde_json::to_vec_pretty(&sc).map_err(other("scenario"))?;
     std::fs::write(opts.out.join("scenario.json"), json).map_err(other("cannot write scenario.json"))?;
     let mut recorder = Recorder::create(&opts.out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
+    super::attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
     let stop = tx.clone();
     tokio::spawn(async move {
         if tokio::signal::ctrl_c().await.is_ok() {
@@ -51,5 +54,8 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     let wall_limit = Duration::from_secs_f64(120.0 + 10.0 * sc.time.limit_s);
     let (failure, wall_s) = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, |_, _, _, _| Ok(None)).await?;
     drop(s);
+    if let Some(l) = recorder.take_live() {
+        l.stop().await;
+    }
     outputs::write(&sc, keys.run(), &opts.out, Ran { recorder, failure, wall_s, processes: 0 })
 }

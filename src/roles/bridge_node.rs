@@ -126,11 +126,15 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     if let Some((sock, server)) = natnet {
         let _ = sock.send_to(&natnet::disconnect_request(), server).await;
     }
-    let g = lock(&shared);
-    let stops = g.core.stops().clone();
-    eprintln!("bridge: {} motion-capture frames, {sent} robot packets, safety stops {stops:?}", g.core.mocap_frames());
-    let stats = g.core.stats(g.now());
-    drop(g);
+    let stats = {
+        let g = lock(&shared);
+        let stops = g.core.stops().clone();
+        eprintln!(
+            "bridge: {} motion-capture frames, {sent} robot packets, safety stops {stops:?}",
+            g.core.mocap_frames()
+        );
+        g.core.stats(g.now())
+    };
     let stats_pub = bus::publisher(&s, keys.sim_stats()).await?;
     result?;
     stats_pub.put(encode(&stats)).await?;
