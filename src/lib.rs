@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod bus;
 pub mod campaign;
+pub mod commands;
 pub mod harness;
 pub mod launcher;
 pub mod line_tracking;

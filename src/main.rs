@@ -3,6 +3,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use protocol::keys::Keys;
+use pushswarm::commands::{self, fail};
 use pushswarm::launcher::{self, LaunchError, RunOptions, Transport};
 use pushswarm::roles::{agent_node, coordinator_node, simulator_node, Clock};
 use pushswarm::session::BusOptions;
@@ -213,7 +214,7 @@ enum Cmd {
         /// A scenario with `mode = "push"`.
         scenario: PathBuf,
         /// Plan from this object pose `x,y,theta` instead of the scenario's.
-        #[arg(long, value_parser = parse_pose)]
+        #[arg(long, value_parser = commands::parse_pose)]
         from: Option<[f64; 3]>,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
@@ -281,11 +282,6 @@ fn clock(b: &Bus) -> Clock {
     } else {
         Clock::Lockstep
     }
-}
-
-fn fail(e: impl std::fmt::Display) -> ExitCode {
-    eprintln!("error: {e}");
-    ExitCode::from(2)
 }
 
 fn run_scenario(opts: RunOptions) -> ExitCode {
@@ -389,26 +385,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Simulator { scenario, virtual_lab: true, lab, report, for_s, .. } => {
             match load(&scenario.scenario, scenario.seed) {
-                Ok(sc) => {
-                    let lab = match lab {
-                        Some(p) => match bridge::Lab::load(&p) {
-                            Ok(l) => l,
-                            Err(e) => return fail(e),
-                        },
-                        None => bridge::Lab::loopback(&sc, pushswarm::roles::virtual_lab_node::DEFAULT_BASE_PORT),
-                    };
-                    let opts = pushswarm::roles::virtual_lab_node::Options { report, for_s };
-                    match runtime().block_on(pushswarm::roles::virtual_lab_node::run(sc, lab, opts)) {
-                        Ok(r) => {
-                            println!(
-                                "virtual lab: {} frames, {} commands; NatNet frame -> wheel command latency: median {:.1} ms, p99 {:.1} ms ({} samples)",
-                                r.frames, r.commands, r.latency_median_ms, r.latency_p99_ms, r.latency_samples
-                            );
-                            ExitCode::SUCCESS
-                        }
-                        Err(e) => fail(e),
-                    }
-                }
+                Ok(sc) => runtime().block_on(commands::virtual_lab(sc, lab.as_deref(), report, for_s)),
                 Err(c) => c,
             }
         }
@@ -512,7 +489,7 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Plan { scenario, from } => plan(&scenario, from),
+        Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {
                 run,
@@ -523,95 +500,12 @@ fn main() -> ExitCode {
             };
             finished(runtime().block_on(launcher::record(opts)))
         }
-        Cmd::Replay { mcap, robot, scenario } => replay(&mcap, robot, scenario.as_deref()),
+        Cmd::Replay { mcap, robot, scenario } => commands::replay(&mcap, robot, scenario.as_deref()),
         Cmd::Schema { dir } => {
-            if let Err(e) = write_schemas(&dir) {
+            if let Err(e) = commands::write_schemas(&dir) {
                 return fail(e);
             }
             ExitCode::SUCCESS
         }
     }
-}
-
-fn parse_pose(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> =
-        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
-    match v[..] {
-        [x, y, t] if v.iter().all(|x| x.is_finite()) => Ok([x, y, t]),
-        _ => Err(format!("expected x,y,theta (three finite numbers), got {s:?}")),
-    }
-}
-
-fn plan(path: &std::path::Path, from: Option<[f64; 3]>) -> ExitCode {
-    let sc = match protocol::scenario::load(path) {
-        Ok(s) => s,
-        Err(e) => return fail(e),
-    };
-    let protocol::scenario::TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = sc.task
-    else {
-        return fail(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));
-    };
-    let stopwatch = mechanics::timing::Stopwatch::new(Some(pushswarm::wall_clock));
-    let mut solo = match agent::solo::Solo::new(robot, object, &sc, (tolerance_m, heading_tolerance_rad), stopwatch) {
-        Ok(s) => s,
-        Err(e) => return fail(e),
-    };
-    let from = from.unwrap_or(sc.objects[object as usize].pose);
-    let (plan, took) = stopwatch.time(|| solo.debug_plan(from, target));
-    match plan {
-        Ok(plan) => {
-            println!("planned in {took:.2} s: {} pushes", plan.len());
-            for seg in plan {
-                println!(
-                    "  side {} from {:.3?} to {:.3?}, {} points{}",
-                    seg.side,
-                    seg.start,
-                    seg.path.last().copied().unwrap_or_default(),
-                    seg.path.len(),
-                    if seg.preemptive { ", preemptive" } else { "" }
-                );
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            println!("no plan after {took:.2} s: {e}");
-            ExitCode::from(1)
-        }
-    }
-}
-
-fn replay(mcap: &std::path::Path, robot: Option<u32>, scenario: Option<&std::path::Path>) -> ExitCode {
-    let scenario = match scenario.map(protocol::scenario::load).transpose() {
-        Ok(s) => s,
-        Err(e) => return fail(e),
-    };
-    match pushswarm::replay::replay(mcap, &pushswarm::replay::ReplayOptions { robot, scenario }) {
-        Ok(r) => {
-            println!(
-                "{} outputs compared, {} differ, {} recorded but not replayed, {} replayed after the recording ended",
-                r.compared, r.differing, r.missing, r.unrecorded
-            );
-            match (&r.first, r.identical()) {
-                (None, true) => {
-                    println!("identical");
-                    ExitCode::SUCCESS
-                }
-                (Some(d), _) => {
-                    println!("first difference: {d}");
-                    ExitCode::from(1)
-                }
-                (None, false) => ExitCode::from(1),
-            }
-        }
-        Err(e) => fail(e),
-    }
-}
-
-fn write_schemas(dir: &std::path::Path) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    for (name, schema) in protocol::schemas::all() {
-        let text = serde_json::to_string_pretty(&schema).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join(format!("{name}.json")), text)?;
-    }
-    Ok(())
 }

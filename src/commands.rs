@@ -1,0 +1,124 @@
+//! The subcommands of `pushswarm` that are more than a call into the launcher or a
+//! role: planning a push, replaying a recording, writing the schemas, serving the
+//! virtual lab. Each returns the process's exit code: 0 success, 1 a negative result
+//! (no plan, a replay that differs), 2 an error.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Prints `error: ...` and gives exit code 2.
+pub fn fail(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(2)
+}
+
+/// `pushswarm simulator --virtual-lab`: serves the lab (a lab file's addresses, or
+/// the default loopback lab) until its clients leave, Ctrl-C or `for_s`.
+pub async fn virtual_lab(
+    sc: protocol::Scenario,
+    lab: Option<&Path>,
+    report: Option<PathBuf>,
+    for_s: Option<f64>,
+) -> ExitCode {
+    let lab = match lab {
+        Some(p) => match bridge::Lab::load(p) {
+            Ok(l) => l,
+            Err(e) => return fail(e),
+        },
+        None => bridge::Lab::loopback(&sc, crate::roles::virtual_lab_node::DEFAULT_BASE_PORT),
+    };
+    let opts = crate::roles::virtual_lab_node::Options { report, for_s };
+    match crate::roles::virtual_lab_node::run(sc, lab, opts).await {
+        Ok(r) => {
+            println!(
+                "virtual lab: {} frames, {} commands; NatNet frame -> wheel command latency: median {:.1} ms, p99 {:.1} ms ({} samples)",
+                r.frames, r.commands, r.latency_median_ms, r.latency_p99_ms, r.latency_samples
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
+}
+
+pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    match v[..] {
+        [x, y, t] if v.iter().all(|x| x.is_finite()) => Ok([x, y, t]),
+        _ => Err(format!("expected x,y,theta (three finite numbers), got {s:?}")),
+    }
+}
+
+pub fn plan(path: &Path, from: Option<[f64; 3]>) -> ExitCode {
+    let sc = match protocol::scenario::load(path) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let protocol::scenario::TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = sc.task
+    else {
+        return fail(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));
+    };
+    let stopwatch = mechanics::timing::Stopwatch::new(Some(crate::wall_clock));
+    let mut solo = match agent::solo::Solo::new(robot, object, &sc, (tolerance_m, heading_tolerance_rad), stopwatch) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let from = from.unwrap_or(sc.objects[object as usize].pose);
+    let (plan, took) = stopwatch.time(|| solo.debug_plan(from, target));
+    match plan {
+        Ok(plan) => {
+            println!("planned in {took:.2} s: {} pushes", plan.len());
+            for seg in plan {
+                println!(
+                    "  side {} from {:.3?} to {:.3?}, {} points{}",
+                    seg.side,
+                    seg.start,
+                    seg.path.last().copied().unwrap_or_default(),
+                    seg.path.len(),
+                    if seg.preemptive { ", preemptive" } else { "" }
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            println!("no plan after {took:.2} s: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+pub fn replay(mcap: &Path, robot: Option<u32>, scenario: Option<&Path>) -> ExitCode {
+    let scenario = match scenario.map(protocol::scenario::load).transpose() {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    match crate::replay::replay(mcap, &crate::replay::ReplayOptions { robot, scenario }) {
+        Ok(r) => {
+            println!(
+                "{} outputs compared, {} differ, {} recorded but not replayed, {} replayed after the recording ended",
+                r.compared, r.differing, r.missing, r.unrecorded
+            );
+            match (&r.first, r.identical()) {
+                (None, true) => {
+                    println!("identical");
+                    ExitCode::SUCCESS
+                }
+                (Some(d), _) => {
+                    println!("first difference: {d}");
+                    ExitCode::from(1)
+                }
+                (None, false) => ExitCode::from(1),
+            }
+        }
+        Err(e) => fail(e),
+    }
+}
+
+pub fn write_schemas(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for (name, schema) in protocol::schemas::all() {
+        let text = serde_json::to_string_pretty(&schema).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(format!("{name}.json")), text)?;
+    }
+    Ok(())
+}
