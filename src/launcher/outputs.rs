@@ -87,6 +87,9 @@ pub fn table(o: &RunOutcome) -> String {
     row(&mut t, "robots", format!("{} in {} OS processes", s.robots, s.processes));
     if let Some(st) = &o.stats {
         row(&mut t, "speed", format!("{:.0} ticks/s, {:.1}x real time", st.ticks_per_s, st.real_time_factor));
+    }
+    // Lockstep only: in real time nothing waits for every command of a tick.
+    if let Some(st) = o.stats.as_ref().filter(|st| st.round_trip_p99_ms > 0.0) {
         row(
             &mut t,
             "round trip",
