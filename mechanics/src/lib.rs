@@ -4,6 +4,7 @@
 
 pub mod friction;
 pub mod geometry;
+pub mod grasp;
 pub mod kinematics;
 pub mod shapes;
 pub mod stable_push;
