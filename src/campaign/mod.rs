@@ -4,6 +4,7 @@
 //! Markdown tables, [`plot`] the box plot.
 
 mod csv;
+pub mod hypothesis;
 mod plot;
 mod tables;
 
