@@ -172,6 +172,7 @@ mod tests {
     /// Robots at `poses` (x, y, θ), the object at the origin.
     fn frame(poses: &[[f64; 3]], beacons: &[Option<WireBeacon>]) -> WorldFrame {
         WorldFrame {
+            contacts: Vec::new(),
             seq: 1,
             time_s: 0.05,
             task_version: 1,

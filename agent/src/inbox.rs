@@ -195,7 +195,14 @@ mod tests {
     use protocol::TaskKind;
 
     fn frame(seq: u64, task_version: u64) -> WorldFrame {
-        WorldFrame { seq, time_s: seq as f64 * 0.05, task_version, robots: vec![], objects: vec![] }
+        WorldFrame {
+            contacts: Vec::new(),
+            seq,
+            time_s: seq as f64 * 0.05,
+            task_version,
+            robots: vec![],
+            objects: vec![],
+        }
     }
 
     fn task(version: u64, kind: TaskKind) -> Task {

@@ -218,8 +218,14 @@ impl Bridge {
             .enumerate()
             .map(|(j, s)| s.map(|s| ObjectState { id: j as u32, pose: s.pose, twist: s.twist }))
             .collect();
-        let frame =
-            WorldFrame { seq: self.seq, time_s: now - start, task_version: 0, robots: robots?, objects: objects? };
+        let frame = WorldFrame {
+            contacts: Vec::new(),
+            seq: self.seq,
+            time_s: now - start,
+            task_version: 0,
+            robots: robots?,
+            objects: objects?,
+        };
         if self.mocap_of_seq.len() == self.mocap_of_seq.capacity() {
             self.mocap_of_seq.pop_front();
         }

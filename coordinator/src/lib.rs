@@ -249,6 +249,7 @@ impl Coordinator {
     /// The density for tick 0, from the scenario's initial poses.
     pub fn initial_density(&self) -> Option<Density> {
         let frame = WorldFrame {
+            contacts: Vec::new(),
             seq: 0,
             time_s: 0.0,
             task_version: self.version,

@@ -15,6 +15,7 @@ fn scenario() -> Scenario {
 
 fn frame(seq: u64, poses: &[Pose2]) -> WorldFrame {
     WorldFrame {
+        contacts: Vec::new(),
         seq,
         time_s: seq as f64 * 0.05,
         task_version: 1,

@@ -192,6 +192,11 @@ impl Validate for WorldFrame {
                 return Err(format!("robots[{i}].failure is longer than {MAX_REASON_BYTES} bytes"));
             }
         }
+        for (i, c) in self.contacts.iter().enumerate() {
+            if !c.force.iter().chain(&c.point).all(|v| v.is_finite() && v.abs() <= 1e6) {
+                return Err(format!("contacts[{i}]: a force or point that is not finite or beyond 1e6"));
+            }
+        }
         for (i, o) in self.objects.iter().enumerate() {
             pose(&|| format!("objects[{i}].pose"), &o.pose)?;
             twist(&|| format!("objects[{i}].twist"), &o.twist)?;
@@ -348,6 +353,7 @@ mod tests {
 
     fn frame() -> WorldFrame {
         WorldFrame {
+            contacts: Vec::new(),
             seq: 3,
             time_s: 0.15,
             task_version: 1,

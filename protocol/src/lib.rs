@@ -32,4 +32,4 @@ pub enum Clock {
 }
 
 /// Wire-protocol version; bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;

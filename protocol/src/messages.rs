@@ -211,6 +211,21 @@ pub struct WorldFrame {
     pub task_version: u64,
     pub robots: Vec<RobotState>,
     pub objects: Vec<ObjectState>,
+    /// Each robot's force on each object it touched over the last tick (the simulator's
+    /// measurement, for thesis (3.3)'s E; a lab has no such sensor and sends none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub contacts: Vec<ContactForce>,
+}
+
+/// A robot's force on an object over one tick, world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ContactForce {
+    pub robot: u32,
+    pub object: u32,
+    /// N.
+    pub force: [f64; 2],
+    /// Where it acts (the contact points weighted by their normal impulses), m.
+    pub point: [f64; 2],
 }
 
 impl WorldFrame {

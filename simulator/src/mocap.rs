@@ -66,6 +66,7 @@ mod tests {
 
     fn truth(seq: u64) -> WorldFrame {
         WorldFrame {
+            contacts: Vec::new(),
             seq,
             time_s: seq as f64 * 0.05,
             task_version: 0,

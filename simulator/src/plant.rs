@@ -12,6 +12,9 @@ struct RobotBody {
     wheels: [Wheel; 2],
     /// Commanded wheel angular speeds (left, right), rad/s, already clamped.
     cmd: [f64; 2],
+    /// This substep's tyre forces (world, N) and the velocity before it.
+    traction: [f64; 2],
+    v_before: [f64; 2],
 }
 
 /// Floor friction spread over an object's footprint (`Support::Distributed`): every
@@ -20,6 +23,26 @@ struct Support {
     points: Vec<[f64; 2]>,
     elements: Vec<Wheel>,
     params: TyreParams,
+}
+
+/// A robot's force on an object over the last tick, from rapier's contact pairs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactForce {
+    pub robot: u32,
+    pub object: u32,
+    /// The force the robot applies on the object, world frame, N: the solver's normal
+    /// and friction impulses over the tick's substeps, over the tick's length.
+    pub force: [f64; 2],
+    /// Where, world frame: the contact points weighted by their normal impulses.
+    pub point: [f64; 2],
+}
+
+/// Impulses summed over a tick's substeps: force × s, point × impulse, impulse.
+#[derive(Debug, Clone, Copy, Default)]
+struct Accrued {
+    impulse: [f64; 2],
+    moment: [f64; 2],
+    weight: f64,
 }
 
 /// The physical plant of a scenario.
@@ -38,6 +61,9 @@ pub struct Plant {
     dt: f64,
     tick: u64,
     tick_s: f64,
+    /// Robot × object impulses of the tick being stepped, and the last tick's forces.
+    accrued: Vec<Accrued>,
+    contacts: Vec<ContactForce>,
 }
 
 impl Plant {
@@ -63,6 +89,8 @@ impl Plant {
                 handle: bodies::robot(&mut world, &sc.robot_model, r.pose),
                 wheels: Default::default(),
                 cmd: [0.0; 2],
+                traction: [0.0; 2],
+                v_before: [0.0; 2],
             })
             .collect();
         // Model mismatch: the plant's floor friction is off the nominal by a seeded factor.
@@ -104,6 +132,8 @@ impl Plant {
             dt: sc.time.physics_dt_s,
             tick: 0,
             tick_s: sc.time.tick_s,
+            accrued: vec![Accrued::default(); sc.robots.len() * sc.objects.len()],
+            contacts: Vec::new(),
         }
     }
 
@@ -132,12 +162,81 @@ impl Plant {
 
     /// Advances one control tick.
     pub fn step(&mut self) {
+        self.accrued.iter_mut().for_each(|a| *a = Accrued::default());
         for _ in 0..self.substeps {
             self.apply_traction();
             self.apply_support_friction();
             self.world.step();
+            self.accrue_contacts();
         }
         self.tick += 1;
+        let n_obj = self.objects.len();
+        self.contacts = self
+            .accrued
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| a.weight > 0.0)
+            .map(|(i, a)| ContactForce {
+                robot: (i / n_obj) as u32,
+                object: (i % n_obj) as u32,
+                force: a.impulse.map(|j| j / self.tick_s),
+                point: a.moment.map(|m| m / a.weight),
+            })
+            .collect();
+    }
+
+    /// Adds this substep's robot–object contact impulses. rapier's contact pairs say which
+    /// objects a robot touches and where (points weighted by their normal impulses), but
+    /// not the friction impulse in full: it writes back the normal impulse summed over its
+    /// internal solver substeps and only the last one's friction. So the impulse comes from
+    /// the robot's momentum: the only horizontal forces on a robot are its tyre forces
+    /// (this plant's) and its contacts, hence J = m Δv − F_tyre dt is exactly what its
+    /// contacts gave it, and −J what it gave them. A robot touching several bodies at
+    /// once (an object and a wall, two objects) has J split by their normal impulses.
+    fn accrue_contacts(&mut self) {
+        let n_obj = self.objects.len();
+        for (r, robot) in self.robots.iter().enumerate() {
+            let rb = &self.world.bodies[robot.handle];
+            let v = rb.linvel();
+            let m = rb.mass();
+            let j = [
+                m * (v.x - robot.v_before[0]) - robot.traction[0] * self.dt,
+                m * (v.y - robot.v_before[1]) - robot.traction[1] * self.dt,
+            ];
+            // Normal impulses by what the robot touches: objects (by index) and the rest.
+            let mut on_object = vec![(0.0, [0.0; 2]); n_obj];
+            let mut total = 0.0;
+            for &c1 in rb.colliders() {
+                for pair in self.world.contact_pairs_with(c1) {
+                    let other = if pair.collider1 == c1 { pair.collider2 } else { pair.collider1 };
+                    let parent = self.world.colliders.get(other).and_then(|c| c.parent());
+                    let object = parent.and_then(|h| self.objects.iter().position(|o| *o == h));
+                    for man in pair.solver_manifolds() {
+                        for p in man.points.iter().filter(|p| p.data.impulse > 0.0) {
+                            total += p.data.impulse;
+                            if let Some(o) = object {
+                                let at = self.world.colliders[pair.collider1].position().transform_point(p.local_p1);
+                                let e = &mut on_object[o];
+                                e.0 += p.data.impulse;
+                                e.1 = [e.1[0] + p.data.impulse * at.x, e.1[1] + p.data.impulse * at.y];
+                            }
+                        }
+                    }
+                }
+            }
+            for (o, (jn, moment)) in on_object.into_iter().enumerate().filter(|(_, e)| e.0 > 0.0) {
+                let share = jn / total;
+                let acc = &mut self.accrued[r * n_obj + o];
+                acc.impulse = [acc.impulse[0] - share * j[0], acc.impulse[1] - share * j[1]];
+                acc.moment = [acc.moment[0] + moment[0], acc.moment[1] + moment[1]];
+                acc.weight += jn;
+            }
+        }
+    }
+
+    /// Each robot's force on each object it touched during the last tick.
+    pub fn contact_forces(&self) -> &[ContactForce] {
+        &self.contacts
     }
 
     fn apply_traction(&mut self) {
@@ -149,6 +248,9 @@ impl Plant {
             let th = bodies::yaw(rb.rotation());
             let (s, c) = th.sin_cos();
             let fwd = [c, s];
+            let v = rb.linvel();
+            r.v_before = [v.x, v.y];
+            r.traction = [0.0; 2];
             for (k, side) in [(0usize, 1.0f64), (1, -1.0)] {
                 // Left wheel at +y of the body, right wheel at −y.
                 let at = Vector::new(pos.x - s * side * self.half_axle, pos.y + c * side * self.half_axle, 0.0);
@@ -156,6 +258,7 @@ impl Plant {
                 let rim = self.wheel_radius * r.cmd[k];
                 let slip = [v.x - rim * fwd[0], v.y - rim * fwd[1]];
                 let f = r.wheels[k].force(slip, &self.tyre, self.dt);
+                r.traction = [r.traction[0] + f[0], r.traction[1] + f[1]];
                 rb.add_force_at_point(Vector::new(f[0], f[1], 0.0), at, true);
             }
         }
@@ -193,6 +296,11 @@ impl Plant {
     /// The true state of every body now.
     pub fn frame(&self) -> WorldFrame {
         WorldFrame {
+            contacts: self
+                .contacts
+                .iter()
+                .map(|c| protocol::ContactForce { robot: c.robot, object: c.object, force: c.force, point: c.point })
+                .collect(),
             seq: self.tick,
             time_s: self.time_s(),
             task_version: 0,

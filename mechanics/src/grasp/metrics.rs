@@ -80,8 +80,8 @@ mod tests {
         let p: Vec<P2> = (0..=10).map(|k| [f64::from(k) * 0.1, 0.0]).collect();
         let along = vec![[2.0, 0.0]; 10];
         let across = vec![[0.0, 3.0]; 10];
-        assert!((energy(&[along.clone()], &[p.clone()]) - 2.0).abs() < 1e-12);
-        assert!(energy(&[across], &[p.clone()]).abs() < 1e-12);
+        assert!((energy(std::slice::from_ref(&along), std::slice::from_ref(&p)) - 2.0).abs() < 1e-12);
+        assert!(energy(&[across], std::slice::from_ref(&p)).abs() < 1e-12);
         assert!((energy(&[along.clone(), along], &[p.clone(), p]) - 4.0).abs() < 1e-12);
     }
 }

@@ -61,9 +61,9 @@ impl Contact {
     }
 
     /// The contact at polar angle `theta` (from the object's x axis, about the centre of
-    /// mass) on an ellipse with semi-axes `a` (along x) and `b`: r(θ) = ab / √((b cos θ)²
-    /// + (a sin θ)²), inward normal −∇(x²/a² + y²/b²) normalised (thesis §3.2.1's
-    /// polar parametrisation of a smooth convex boundary).
+    /// mass) on an ellipse with semi-axes `a` (along x) and `b`, at the radius
+    /// r(θ) = ab / √((b cos θ)² + (a sin θ)²), with the inward normal −∇(x²/a² + y²/b²)
+    /// normalised (thesis §3.2.1's polar parametrisation of a smooth convex boundary).
     pub fn on_ellipse(a: f64, b: f64, theta: f64) -> Contact {
         let (s, c) = theta.sin_cos();
         let r = a * b / ((b * c).powi(2) + (a * s).powi(2)).sqrt();

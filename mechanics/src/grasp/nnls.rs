@@ -99,10 +99,11 @@ fn least_squares(p: &[usize], rows: usize, col: &dyn Fn(usize, usize) -> f64, rh
         if d.abs() < 1e-300 {
             continue;
         }
-        for r in c + 1..n {
-            let f = a[r][c] / d;
-            for cc in c..=n {
-                a[r][cc] -= f * a[c][cc];
+        let pivot_row = a[c].clone();
+        for row in a.iter_mut().skip(c + 1) {
+            let f = row[c] / d;
+            for (v, p) in row.iter_mut().zip(&pivot_row).skip(c) {
+                *v -= f * p;
             }
         }
     }
