@@ -196,6 +196,8 @@ enum Cmd {
     BenchCoverage,
     /// Only the LTV MPC step benchmark.
     BenchMpc,
+    /// Only the team-pushing force distribution (thesis (3.22), NNLS) per tick.
+    BenchForceQp,
     /// The line-tracking check of thesis §2.4.7: in contact with the box, track a line
     /// that starts beside the robot, with and without the pushing constraint.
     LineTracking {
@@ -478,6 +480,13 @@ fn main() -> ExitCode {
                 }
                 Err(e) => fail(e),
             }
+        }
+        Cmd::BenchForceQp => {
+            for n in [2usize, 3, 5] {
+                let (med, p99) = pushswarm::bench::force_qp_us(n, 20_000);
+                println!("force distribution (3.22), {n} contacts: median {med:.2} µs, p99 {p99:.2} µs");
+            }
+            ExitCode::SUCCESS
         }
         Cmd::BenchMpc => {
             for horizon in [10usize, 15, 30] {
