@@ -10,12 +10,15 @@
 //! - [`compat`]: the grasp–task compatibility test of §3.1.2;
 //! - [`indices`]: I_D (3.5), I_E, I_G (3.6) and the modified Hausdorff distance (3.7)–(3.8);
 //! - [`metrics`]: the effectiveness δ (3.2) and the energy E (3.3) of a run;
+//! - [`control`]: the spacing constraint (3.18), the feed-forward (3.21), the force
+//!   distribution (3.22)–(3.24) and the robot law (3.25), corrected where printed wrong;
 //! - [`task`]: the experiments' object trajectories and their twists;
 //! - [`select`]: contact configuration selection, §3.1.6;
 //! - [`nnls`]: non-negative least squares, for the cone test and the force distribution
 //!   (3.22)–(3.24).
 
 pub mod compat;
+pub mod control;
 pub mod indices;
 pub mod metrics;
 pub mod nnls;
