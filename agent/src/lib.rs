@@ -7,6 +7,7 @@ pub mod inbox;
 pub mod pose_filter;
 pub mod solo;
 pub mod supervisor;
+pub mod team;
 
 use coverage::{Coverage, SwarmStep};
 use goto::Goto;
@@ -191,6 +192,27 @@ impl Agent {
                         (out.wheels, Behaviour::Goto, out.state.into(), Some(out.distance))
                     }
                     None => ((0.0, 0.0), Behaviour::Goto, AgentState::NoGoal, None),
+                }
+            }
+            (TaskKind::Team { start, trajectory, start_s, contacts, .. }, Some(me)) => {
+                match contacts.iter().find(|c| c.robot == self.id) {
+                    Some(c) => {
+                        let g = &self.scenario.controller.goto;
+                        let r = self.scenario.robot_model.body_radius;
+                        let (w, st, err) = team::rigid_step(
+                            &me.pose,
+                            c,
+                            *start,
+                            trajectory,
+                            *start_s,
+                            r,
+                            frame.time_s,
+                            (g.gain, g.lookahead_m),
+                            &self.drive,
+                        );
+                        (w, Behaviour::Team, st, Some(err))
+                    }
+                    None => ((0.0, 0.0), Behaviour::Team, AgentState::NoGoal, None),
                 }
             }
             (_, None) => ((0.0, 0.0), Behaviour::Idle, AgentState::NotInFrame, None),

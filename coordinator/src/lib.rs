@@ -9,6 +9,7 @@ mod goto;
 mod push;
 mod summary;
 mod swarm;
+mod team;
 #[cfg(test)]
 mod tests;
 
@@ -46,6 +47,8 @@ pub struct Coordinator {
     /// Agents whose liveliness token is gone, and the run's lost and rejoined events.
     lost: BTreeSet<u32>,
     events: Vec<AgentEvent>,
+    /// Team pushing: the configuration's verdict and what the push did so far.
+    team: Option<team::TeamWatch>,
 }
 
 /// Ticks between two publications of an unchanged task (a heartbeat for agents that
@@ -69,7 +72,7 @@ impl Coordinator {
         let n = match &sc.task {
             TaskSpec::Goto { .. } => sc.robots.len(),
             TaskSpec::Swarm { targets, .. } => targets.len(),
-            TaskSpec::Push { .. } => 1,
+            TaskSpec::Push { .. } | TaskSpec::Team(_) => 1,
         };
         let mut c = Self {
             sc,
@@ -87,8 +90,12 @@ impl Coordinator {
             seqs: protocol::SeqWindow::from_start(),
             lost: BTreeSet::new(),
             events: Vec::new(),
+            team: None,
         };
         c.current = c.kind(0);
+        if matches!(c.sc.task, TaskSpec::Team(_)) {
+            c.team = Some(c.team_judge());
+        }
         c
     }
 
@@ -123,6 +130,7 @@ impl Coordinator {
                 consensus: *mean == MeanSource::Consensus,
                 params: *params,
             },
+            TaskSpec::Team(_) => self.team_kind(),
             TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } => TaskKind::Push {
                 robot: *robot,
                 object: *object,
@@ -304,6 +312,7 @@ impl Coordinator {
             TaskSpec::Goto { .. } => self.step_goto(frame, out_of_time),
             TaskSpec::Swarm { .. } => self.step_swarm(frame, out_of_time),
             TaskSpec::Push { .. } => self.step_push(frame, out_of_time),
+            TaskSpec::Team(_) => self.step_team(frame, out_of_time),
         }
     }
 

@@ -241,6 +241,20 @@ impl Validate for Task {
                 }
             }
         }
+        if let TaskKind::Team { start, trajectory, start_s, contacts, .. } = &self.kind {
+            start.iter().try_for_each(|v| finite("start", *v))?;
+            finite("start_s", *start_s)?;
+            for (f, v) in trajectory.numbers() {
+                finite(f, v)?;
+            }
+            for c in contacts {
+                c.point
+                    .iter()
+                    .chain(&c.normal)
+                    .chain(std::iter::once(&c.angle))
+                    .try_for_each(|v| finite("contacts", *v))?;
+            }
+        }
         if let TaskKind::Push { target, tolerance_m, heading_tolerance_rad, .. } = &self.kind {
             target.iter().try_for_each(|v| finite("target", *v))?;
             for (f, v) in [("tolerance_m", *tolerance_m), ("heading_tolerance_rad", *heading_tolerance_rad)] {

@@ -98,6 +98,7 @@ pub enum Behaviour {
     Goto,
     Coverage,
     Solo,
+    Team,
 }
 
 /// The state of an agent's behaviour. On the wire as snake_case strings.
@@ -128,6 +129,10 @@ pub enum AgentState {
     GoingRound,
     /// Coverage: outside the arena (no cell).
     Outside,
+    /// Team pushing: at its contact, waiting for the push to start.
+    Holding,
+    /// Team pushing: following its attachment point's path.
+    Tracking,
     /// Single-robot pushing, by supervisor phase (idle and done are shared above).
     Planning,
     Positioning,
@@ -317,8 +322,28 @@ pub enum TaskKind {
     /// pushes and changes sides until object `object` is at `target` [x, y, θ], within
     /// `tolerance_m` and `heading_tolerance_rad`.
     Push { robot: u32, object: u32, target: [f64; 3], tolerance_m: f64, heading_tolerance_rad: f64 },
+    /// Team pushing (thesis ch. 3): each robot at its contact moves object `object` along
+    /// `trajectory` from pose `start` (world), the push starting at `start_s`.
+    Team {
+        object: u32,
+        start: [f64; 3],
+        trajectory: crate::scenario::TrajectorySpec,
+        start_s: f64,
+        contacts: Vec<TeamContact>,
+    },
     /// The run is over: stop.
     Done,
+}
+
+/// A robot's contact in a team task, in the object's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TeamContact {
+    pub robot: u32,
+    /// Polar angle about the centre of mass, rad.
+    pub angle: f64,
+    pub point: [f64; 2],
+    /// Inward unit normal.
+    pub normal: [f64; 2],
 }
 
 /// The coordinator's task: computed from frame `seq - 1`, valid from tick `seq` on.

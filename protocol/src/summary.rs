@@ -115,6 +115,42 @@ pub struct Metrics {
     #[serde(flatten)]
     pub report: Option<crate::PushReport>,
 
+    /// Team (thesis ch. 3): the compatibility test's verdict on the configuration
+    /// (§3.1.2: 1 compatible, 0 not) and its indices I_D (3.5), I_E (m²), I_G (3.6), the
+    /// MHD (3.7)–(3.8) in its angular form (rad) and as printed (cosine).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compatible: Option<u8>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub i_d: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub i_e: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub i_g: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mhd: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mhd_cosine: Option<f64>,
+    /// Team: the effectiveness δ (3.2) and the energy E (3.3, N) measured over the push.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team_delta: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team_energy_n: Option<f64>,
+    /// Team: robots that lost their contact during the push.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact_losses: Option<u32>,
+    /// Team: the object's tracking error over the push, RMS and max, m and rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking_rms_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking_max_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking_rms_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking_max_rad: Option<f64>,
+    /// Team: the largest contact force of any robot over the push, N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_contact_force_n: Option<f64>,
+
     /// The simulator's end-of-run report (filled by the launcher).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub simulator: Option<crate::SimStats>,

@@ -14,10 +14,12 @@ pub mod raw;
 mod resolve;
 pub mod schema;
 mod source;
+pub mod team;
 
 pub use faults::*;
 pub use raw::file_schema;
 pub use schema::*;
+pub use team::{HeadingSpec, TeamSpec, TrajectorySpec};
 
 use mechanics::geometry as geo;
 use mechanics::P2;

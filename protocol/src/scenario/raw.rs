@@ -141,6 +141,29 @@ pub enum RawTask {
         #[serde(default = "default_push_heading_tolerance")]
         heading_tolerance_rad: f64,
     },
+    /// Team pushing (thesis ch. 3): `robots` robots at contacts on object `object` (polar
+    /// angles about its centre, rad; drawn at random by the seed when left out), placed
+    /// there by the loader, push it along `trajectory`.
+    Team {
+        #[serde(default)]
+        object: u32,
+        robots: u32,
+        contacts: Option<Vec<f64>>,
+        trajectory: super::team::TrajectorySpec,
+        /// The push starts at this time, s.
+        #[serde(default = "default_team_start")]
+        start_s: f64,
+        /// Contact lost after this long without a force on the object, s.
+        #[serde(default = "default_team_loss")]
+        loss_s: f64,
+    },
+}
+
+fn default_team_start() -> f64 {
+    1.0
+}
+fn default_team_loss() -> f64 {
+    0.5
 }
 
 fn default_swarm_tolerance() -> f64 {
@@ -196,6 +219,16 @@ impl RawTask {
                 delta_object_size_m,
                 stall_s,
             },
+            RawTask::Team { object, contacts, trajectory, start_s, loss_s, .. } => {
+                TaskSpec::Team(super::team::TeamSpec {
+                    object,
+                    random_contacts: contacts.is_none(),
+                    contacts: contacts.unwrap_or_default(),
+                    trajectory,
+                    start_s,
+                    loss_s,
+                })
+            }
             RawTask::Push { robot, object, target, tolerance_m, heading_tolerance_rad } => {
                 TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad }
             }

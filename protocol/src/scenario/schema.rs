@@ -375,6 +375,8 @@ pub enum TaskSpec {
         tolerance_m: f64,
         heading_tolerance_rad: f64,
     },
+    /// Team pushing (thesis ch. 3): see [`super::team`].
+    Team(super::team::TeamSpec),
 }
 
 /// Who estimates the swarm mean p̄.

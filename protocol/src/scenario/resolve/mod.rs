@@ -80,6 +80,7 @@ pub(super) struct World<'a> {
     robots: &'a [RobotSpec],
     robot_spans: &'a [Range<usize>],
     object_spans: &'a [Range<usize>],
+    time_limit_s: f64,
 }
 
 pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
@@ -88,7 +89,37 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
     let model = robot_model(cx, raw.robot_model)?;
     let (obstacles, _) = obstacles(cx, raw.obstacles)?;
     let (objects, object_spans) = objects(cx, raw.objects)?;
-    let (robots, robot_spans) = robots(cx, raw.robots, raw.swarm, raw.seed, &model, &arena, &obstacles, &objects)?;
+    let team = match raw.task.get_ref() {
+        super::raw::RawTask::Team { object, robots, contacts, trajectory, .. } => {
+            Some((*object, *robots, contacts.clone(), trajectory.clone()))
+        }
+        _ => None,
+    };
+    let (robots, robot_spans, team_contacts) = match team {
+        Some(t) => {
+            if let Some(r) = raw.robots.first() {
+                return cx.err(
+                    Some(r.span()),
+                    "robots",
+                    "mode \"team\" places its robots at their contacts; leave out [[robots]]",
+                );
+            }
+            if let Some(s) = &raw.swarm {
+                return cx.err(
+                    Some(s.span()),
+                    "swarm",
+                    "mode \"team\" places its robots at their contacts; leave out [swarm]",
+                );
+            }
+            let (r, c) = task::team_robots(cx, &raw.task.span(), t, raw.seed, &model, &objects)?;
+            let spans = vec![raw.task.span(); r.len()];
+            (r, spans, Some(c))
+        }
+        None => {
+            let (r, s) = robots(cx, raw.robots, raw.swarm, raw.seed, &model, &arena, &obstacles, &objects)?;
+            (r, s, None)
+        }
+    };
     let w = World {
         arena: &arena,
         model: &model,
@@ -97,9 +128,13 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
         robots: &robots,
         robot_spans: &robot_spans,
         object_spans: &object_spans,
+        time_limit_s: time.limit_s,
     };
     layout(cx, &w)?;
-    let task = task(cx, raw.task, &w)?;
+    let mut task = task(cx, raw.task, &w)?;
+    if let (TaskSpec::Team(t), Some(c)) = (&mut task, team_contacts) {
+        t.contacts = c;
+    }
     let (csp, controller) = match raw.controller {
         Some(c) => (Some(c.span()), controller(cx, Some(c))?),
         None => (None, controller(cx, None)?),

@@ -80,6 +80,27 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
             }
         }
         TaskSpec::Push { .. } => {} // checked below
+        TaskSpec::Team(t) => {
+            non_negative(cx, &tsp, "task.start_s", t.start_s)?;
+            positive(cx, &tsp, "task.loss_s", t.loss_s)?;
+            for (f, v) in t.trajectory.numbers() {
+                let field = format!("task.trajectory.{f}");
+                match f {
+                    "coefficients" | "amplitude_m" => {
+                        super::within(cx, &tsp, &field, v, -MAX_MAGNITUDE, MAX_MAGNITUDE)?
+                    }
+                    _ => positive(cx, &tsp, &field, v)?,
+                }
+            }
+            let end = t.start_s + t.trajectory.duration_s();
+            if end > w.time_limit_s {
+                return cx.err(
+                    Some(tsp),
+                    "task.trajectory.duration_s",
+                    format!("the push ends at {end} s, after time.limit_s = {} s", w.time_limit_s),
+                );
+            }
+        }
     }
     if let TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = &task {
         positive(cx, &tsp, "task.tolerance_m", *tolerance_m)?;
@@ -150,4 +171,89 @@ pub(super) fn noise(cx: &Ctx, n: Option<Spanned<NoiseSpec>>) -> Result<NoiseSpec
     non_negative(cx, &nsp, "noise.pose_std_rad", noise.pose_std_rad)?;
 
     Ok(noise)
+}
+
+/// Mode "team": robot i at contact i of the object, the contacts given or drawn by the
+/// seed (sorted uniform polar angles that pass the §3.1.4 filters: no two robots
+/// overlap, every inward normal within ±π/2 of the push's initial velocity).
+pub(super) fn team_robots(
+    cx: &Ctx,
+    tsp: &std::ops::Range<usize>,
+    (object, n, contacts, trajectory): (u32, u32, Option<Vec<f64>>, crate::scenario::TrajectorySpec),
+    seed: u64,
+    model: &RobotModel,
+    objects: &[ObjectSpec],
+) -> Result<(Vec<RobotSpec>, Vec<f64>)> {
+    use crate::scenario::team;
+    use rand::{Rng, SeedableRng};
+    if !(1..=8).contains(&n) {
+        return cx.err(Some(tsp.clone()), "task.robots", format!("must be 1 to 8, got {n}"));
+    }
+    let Some(o) = objects.get(object as usize) else {
+        return cx.err(
+            Some(tsp.clone()),
+            "task.object",
+            format!("there is no object {object} ({} objects)", objects.len()),
+        );
+    };
+    let r = model.body_radius;
+    let overlap = |angles: &[f64]| -> Option<bool> {
+        let poses: Vec<[f64; 3]> = angles
+            .iter()
+            .map(|a| team::contact_on(&o.shape, *a).map(|c| team::robot_at(&c, [0.0; 3], model, 0.0)))
+            .collect::<Option<_>>()?;
+        Some(
+            poses
+                .iter()
+                .enumerate()
+                .any(|(i, p)| poses[i + 1..].iter().any(|q| (p[0] - q[0]).hypot(p[1] - q[1]) < 2.0 * r)),
+        )
+    };
+    let angles = match contacts {
+        Some(c) => {
+            if c.len() != n as usize {
+                return cx.err(Some(tsp.clone()), "task.contacts", format!("{} contacts for {n} robots", c.len()));
+            }
+            if let Some(a) = c.iter().find(|a| !a.is_finite()) {
+                return cx.err(Some(tsp.clone()), "task.contacts", format!("{a} is not an angle"));
+            }
+            match overlap(&c) {
+                None => return cx.err(Some(tsp.clone()), "task.contacts", "a contact is at a corner of the object"),
+                Some(true) => {
+                    return cx.err(Some(tsp.clone()), "task.contacts", "two robots overlap at these contacts")
+                }
+                Some(false) => c,
+            }
+        }
+        None => {
+            let v0 = trajectory.trajectory().body_twist(0.05 * trajectory.duration_s());
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x7ea3_c0a7);
+            let mut found = None;
+            for _ in 0..20_000 {
+                let mut a: Vec<f64> = (0..n).map(|_| rng.gen::<f64>() * std::f64::consts::TAU).collect();
+                a.sort_by(f64::total_cmp);
+                let behind = a
+                    .iter()
+                    .all(|x| team::contact_on(&o.shape, *x).is_some_and(|c| c.n[0] * v0[0] + c.n[1] * v0[1] > 0.0));
+                if behind && overlap(&a) == Some(false) {
+                    found = Some(a);
+                    break;
+                }
+            }
+            match found {
+                Some(a) => a,
+                None => {
+                    return cx.err(
+                        Some(tsp.clone()),
+                        "task.contacts",
+                        format!("no {n} contacts behind the object without overlap in 20000 draws"),
+                    )
+                }
+            }
+        }
+    };
+    match team::robots(o, &angles, model) {
+        Some(robots) => Ok((robots, angles)),
+        None => cx.err(Some(tsp.clone()), "task.contacts", "a contact is at a corner of the object"),
+    }
 }

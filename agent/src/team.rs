@@ -1,0 +1,92 @@
+//! The team behaviour (thesis ch. 3), the §3.1.4 procedure: each robot moves as if
+//! rigidly attached to the object following its trajectory, open loop with respect to
+//! the object (as the thesis's agents did, and its robots in §3.1.6, which tracked their
+//! own references relative to the object's path). The robot's reference is its centre's
+//! place at its contact, carried along the object's desired motion; it tracks it through
+//! the single-integrator → unicycle feedback linearization about the point b ahead
+//! (thesis §3.2.2), with the reference's velocity fed forward.
+
+use mechanics::kinematics::{feedback_linearize, DiffDrive};
+use protocol::scenario::TrajectorySpec;
+use protocol::{AgentState, Pose2, TeamContact};
+
+/// Where robot `c` should be at time `t` (s, run time): its centre's position, velocity
+/// and heading (facing its contact), from the object's start pose and trajectory.
+pub fn reference(
+    c: &TeamContact,
+    start: [f64; 3],
+    trajectory: &TrajectorySpec,
+    start_s: f64,
+    radius: f64,
+    t: f64,
+) -> ([f64; 2], [f64; 2], f64) {
+    let tr = trajectory.trajectory();
+    let tau = (t - start_s).max(0.0);
+    let rel = tr.pose(tau);
+    let tw = tr.twist(tau);
+    let (s0, c0) = start[2].sin_cos();
+    let x = [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]];
+    let v = [c0 * tw[0] - s0 * tw[1], s0 * tw[0] + c0 * tw[1]];
+    let (s, co) = x[2].sin_cos();
+    let q = [c.point[0] - radius * c.normal[0], c.point[1] - radius * c.normal[1]];
+    let rq = [co * q[0] - s * q[1], s * q[0] + co * q[1]];
+    let p = [x[0] + rq[0], x[1] + rq[1]];
+    let pv = [v[0] - tw[2] * rq[1], v[1] + tw[2] * rq[0]];
+    let heading = (s * c.normal[0] + co * c.normal[1]).atan2(co * c.normal[0] - s * c.normal[1]);
+    (p, pv, heading)
+}
+
+/// Wheel speeds that track the reference: u = v_B,ref + k (p_B,ref − p_B) for the point
+/// B at `b` ahead of the axle, through the feedback linearization. Before the push the
+/// robot holds still at its contact.
+#[allow(clippy::too_many_arguments)]
+pub fn rigid_step(
+    me: &Pose2,
+    c: &TeamContact,
+    start: [f64; 3],
+    trajectory: &TrajectorySpec,
+    start_s: f64,
+    radius: f64,
+    t: f64,
+    (k, b): (f64, f64),
+    drive: &DiffDrive,
+) -> ((f64, f64), AgentState, f64) {
+    let (p, v, heading) = reference(c, start, trajectory, start_s, radius, t);
+    let err = (p[0] - me.x).hypot(p[1] - me.y);
+    if t < start_s {
+        return ((0.0, 0.0), AgentState::Holding, err);
+    }
+    let (hs, hc) = heading.sin_cos();
+    let (s, co) = me.theta.sin_cos();
+    let pb_ref = [p[0] + b * hc, p[1] + b * hs];
+    let pb = [me.x + b * co, me.y + b * s];
+    let u = [v[0] + k * (pb_ref[0] - pb[0]), v[1] + k * (pb_ref[1] - pb[1])];
+    let (lin, ang) = feedback_linearize(me.theta, u, b);
+    (drive.wheels(lin, ang), AgentState::Tracking, err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::scenario::HeadingSpec;
+
+    #[test]
+    fn the_reference_rides_rigidly_with_the_object() {
+        // An object at (1, 0) facing +y, a contact behind it (object frame (−0.1, 0),
+        // inward normal +x): the robot's place is 0.037 m further back, facing +y.
+        let c = TeamContact { robot: 0, angle: std::f64::consts::PI, point: [-0.1, 0.0], normal: [1.0, 0.0] };
+        let tr = TrajectorySpec::Polynomial {
+            coefficients: vec![],
+            length_m: 1.0,
+            duration_s: 10.0,
+            heading: HeadingSpec::Constant,
+        };
+        let start = [1.0, 0.0, std::f64::consts::FRAC_PI_2];
+        let (p, v, h) = reference(&c, start, &tr, 2.0, 0.037, 0.0);
+        assert!((p[0] - 1.0).abs() < 1e-12 && (p[1] + 0.137).abs() < 1e-12 && v == [0.0, 0.0], "{p:?} {v:?}");
+        assert!((h - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // Halfway, the object has moved 0.5 m along its x (world +y) at its peak speed.
+        let (p, v, _) = reference(&c, start, &tr, 2.0, 0.037, 7.0);
+        assert!((p[1] - (0.5 - 0.137)).abs() < 1e-9 && v[0].abs() < 1e-12 && (v[1] - 0.15).abs() < 1e-9, "{p:?} {v:?}");
+    }
+}

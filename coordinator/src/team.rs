@@ -1,0 +1,173 @@
+//! The team task (thesis ch. 3): the configuration judged before the push (the
+//! compatibility test of §3.1.2 and the indices of §3.1.3), the push watched frame by
+//! frame (contact kept, the object's tracking), and the run's metrics measured from the
+//! frames' poses and the plant's contact forces: δ (3.2), E (3.3).
+//!
+//! Contact-loss rule (the thesis's success is "contact maintained for the whole push"):
+//! a robot has lost its contact when, during the push, it has applied no force on the
+//! object (none in the frames' contacts) for `loss_s`. The run goes on to the
+//! trajectory's end either way, so δ and E are measured over the whole push.
+
+use crate::{Coordinator, CoordinatorStep};
+use mechanics::grasp::compat::{compatible, grasp_wrenches, task_wrenches};
+use mechanics::grasp::indices::{composed_quality, dexterity, extension, mhd, MhdForm};
+use mechanics::grasp::{metrics, polar_moment_per_area, LimitSurface};
+use mechanics::kinematics::wrap_angle;
+use mechanics::P2;
+use protocol::scenario::{team, TaskSpec, TeamSpec};
+use protocol::{Metrics, TaskKind, TeamContact, WorldFrame};
+
+/// Below this a contact force counts as none, N.
+const TOUCH_N: f64 = 1e-3;
+
+/// What the coordinator follows of a team run.
+#[derive(Debug, Default)]
+pub(crate) struct TeamWatch {
+    judged: Metrics,
+    last_touch: Vec<f64>,
+    lost_at: Vec<Option<f64>>,
+    object: Vec<[f64; 3]>,
+    robots: Vec<Vec<P2>>,
+    forces: Vec<Vec<P2>>,
+    points: Vec<Vec<P2>>,
+    errors: Vec<(f64, f64)>,
+    peak_n: f64,
+}
+
+fn spec(sc: &protocol::Scenario) -> &TeamSpec {
+    match &sc.task {
+        TaskSpec::Team(t) => t,
+        _ => unreachable!("team scenario"),
+    }
+}
+
+impl Coordinator {
+    /// The task message of a team scenario.
+    pub(crate) fn team_kind(&self) -> TaskKind {
+        let t = spec(&self.sc);
+        let o = &self.sc.objects[t.object as usize];
+        let contacts = t
+            .contacts
+            .iter()
+            .enumerate()
+            .filter_map(|(i, a)| {
+                team::contact_on(&o.shape, *a).map(|c| TeamContact {
+                    robot: i as u32,
+                    angle: *a,
+                    point: c.p,
+                    normal: c.n,
+                })
+            })
+            .collect();
+        TaskKind::Team {
+            object: t.object,
+            start: o.pose,
+            trajectory: t.trajectory.clone(),
+            start_s: t.start_s,
+            contacts,
+        }
+    }
+
+    /// The compatibility test's verdict and the indices of the scenario's configuration.
+    pub(crate) fn team_judge(&self) -> TeamWatch {
+        let t = spec(&self.sc);
+        let o = &self.sc.objects[t.object as usize];
+        let contacts: Vec<_> = t.contacts.iter().filter_map(|a| team::contact_on(&o.shape, *a)).collect();
+        let inertia = o.mass * polar_moment_per_area(&o.shape.outline());
+        let ls = LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81);
+        let mu = o.contact_friction.min(self.sc.robot_model.contact_friction);
+        let g = grasp_wrenches(&contacts, mu, ls.gamma, true);
+        let w = task_wrenches(&ls, &t.trajectory.trajectory().samples(40), ls.gamma);
+        let n = contacts.len();
+        TeamWatch {
+            judged: Metrics {
+                compatible: Some(u8::from(compatible(&g, &w))),
+                i_d: Some(composed_quality(&contacts)),
+                i_e: Some(extension(&contacts)),
+                i_g: Some(dexterity(&contacts, ls.gamma)),
+                mhd: Some(mhd(&g, &w, MhdForm::Angle)),
+                mhd_cosine: Some(mhd(&g, &w, MhdForm::Cosine)),
+                ..Metrics::default()
+            },
+            last_touch: vec![t.start_s; n],
+            lost_at: vec![None; n],
+            robots: vec![Vec::new(); n],
+            forces: vec![Vec::new(); n],
+            points: vec![Vec::new(); n],
+            ..TeamWatch::default()
+        }
+    }
+
+    pub(crate) fn step_team(&mut self, frame: &WorldFrame, out_of_time: bool) -> CoordinatorStep {
+        let t = spec(&self.sc).clone();
+        let tr = t.trajectory.trajectory();
+        let end = t.start_s + tr.duration_s;
+        let o = frame.objects.iter().find(|o| o.id == t.object);
+        let watch = self.team.get_or_insert_with(Default::default);
+        if let (Some(o), true) = (o, frame.time_s >= t.start_s && frame.time_s <= end) {
+            let pose = [o.pose.x, o.pose.y, o.pose.theta];
+            watch.object.push(pose);
+            let start = self.sc.objects[t.object as usize].pose;
+            let rel = tr.pose(frame.time_s - t.start_s);
+            let (s0, c0) = start[2].sin_cos();
+            let want = [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]];
+            watch.errors.push(((pose[0] - want[0]).hypot(pose[1] - want[1]), wrap_angle(pose[2] - want[2]).abs()));
+            for (i, r) in frame.robots.iter().enumerate().take(watch.robots.len()) {
+                watch.robots[i].push([r.pose.x, r.pose.y]);
+                let c = frame.contacts.iter().find(|c| c.robot == r.id && c.object == t.object);
+                let touching = c.filter(|c| c.force[0].hypot(c.force[1]) > TOUCH_N);
+                match touching {
+                    Some(c) => {
+                        watch.last_touch[i] = frame.time_s;
+                        watch.forces[i].push(c.force);
+                        watch.points[i].push(c.point);
+                        watch.peak_n = watch.peak_n.max(c.force[0].hypot(c.force[1]));
+                    }
+                    None => {
+                        let (s, co) = r.pose.theta.sin_cos();
+                        let rr = self.sc.robot_model.body_radius;
+                        watch.forces[i].push([0.0; 2]);
+                        watch.points[i].push([r.pose.x + rr * co, r.pose.y + rr * s]);
+                    }
+                }
+                if frame.time_s - watch.last_touch[i] > t.loss_s && watch.lost_at[i].is_none() {
+                    watch.lost_at[i] = Some(frame.time_s);
+                }
+            }
+        }
+        if frame.time_s < end + 0.5 && !out_of_time {
+            let kind = self.current.clone();
+            return self.advance(frame, kind, None);
+        }
+        let w = self.team.take().unwrap_or_default();
+        let losses: Vec<(usize, f64)> = w.lost_at.iter().enumerate().filter_map(|(i, l)| l.map(|l| (i, l))).collect();
+        let success = losses.is_empty() && !w.object.is_empty();
+        if success {
+            self.reached[0] = Some(frame.time_s);
+        }
+        let reason = match losses.first() {
+            Some((i, at)) => format!("robot {i} lost its contact at t = {at:.2} s ({} robots lost it)", losses.len()),
+            None if w.object.is_empty() => "the object was not in the frames".to_string(),
+            None => "every robot kept its contact for the whole push".to_string(),
+        };
+        let n = w.errors.len().max(1) as f64;
+        let rms = |f: fn(&(f64, f64)) -> f64| (w.errors.iter().map(|e| f(e).powi(2)).sum::<f64>() / n).sqrt();
+        let max = |f: fn(&(f64, f64)) -> f64| w.errors.iter().map(f).fold(0.0, f64::max);
+        // The forces of step k → k+1 are those the frame after it reports.
+        let forces: Vec<Vec<P2>> = w.forces.iter().map(|f| f.iter().skip(1).copied().collect()).collect();
+        let metrics = Metrics {
+            team_delta: Some(metrics::effectiveness(&w.object, &w.robots, tr.path_length())),
+            team_energy_n: Some(metrics::energy(&forces, &w.points)),
+            contact_losses: Some(losses.len() as u32),
+            tracking_rms_m: Some(rms(|e| e.0)),
+            tracking_max_m: Some(max(|e| e.0)),
+            tracking_rms_rad: Some(rms(|e| e.1)),
+            tracking_max_rad: Some(max(|e| e.1)),
+            peak_contact_force_n: Some(w.peak_n),
+            total_time_s: Some(frame.time_s),
+            ..w.judged
+        };
+        let summary = self.summarize(frame, success, reason, metrics);
+        self.end(frame, summary)
+    }
+}

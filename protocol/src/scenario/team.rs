@@ -1,0 +1,148 @@
+//! The team task (thesis chapter 3, `mode = "team"`): a few robots at chosen contacts
+//! on one object, which must follow a trajectory. This file holds its resolved form,
+//! the trajectory's (the formulas are `mechanics::grasp::task`'s), and the loader's
+//! placement of the robots at their contacts.
+//!
+//! The §3.1 procedure (`procedure = "rigid"`): each robot moves as if rigidly attached
+//! to the object following the trajectory, open loop with respect to the object (it
+//! tracks its own attachment path); the run succeeds when every robot keeps its
+//! contact for the whole push.
+
+use mechanics::grasp::task::{Heading, Path, Trajectory};
+use mechanics::grasp::Contact;
+use mechanics::P2;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::schema::{ObjectSpec, RobotModel, RobotSpec, Shape};
+
+/// The object's path relative to its start pose (x along its start heading).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "path", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TrajectorySpec {
+    /// y = Σ cₖ xᵏ over x ∈ [0, length_m].
+    Polynomial {
+        coefficients: Vec<f64>,
+        length_m: f64,
+        duration_s: f64,
+        #[serde(default)]
+        heading: HeadingSpec,
+    },
+    /// y = A sin(2π x / λ) over x ∈ [0, length_m].
+    Sinusoidal {
+        amplitude_m: f64,
+        wavelength_m: f64,
+        length_m: f64,
+        duration_s: f64,
+        #[serde(default)]
+        heading: HeadingSpec,
+    },
+}
+
+/// The object's heading along the path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingSpec {
+    #[default]
+    Constant,
+    Tangent,
+}
+
+impl TrajectorySpec {
+    pub fn trajectory(&self) -> Trajectory {
+        let h = |h: &HeadingSpec| match h {
+            HeadingSpec::Constant => Heading::Constant,
+            HeadingSpec::Tangent => Heading::Tangent,
+        };
+        match self {
+            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, heading } => Trajectory {
+                path: Path::Polynomial { coefficients: coefficients.clone() },
+                length_m: *length_m,
+                duration_s: *duration_s,
+                heading: h(heading),
+            },
+            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, heading } => Trajectory {
+                path: Path::Sinusoidal { amplitude_m: *amplitude_m, wavelength_m: *wavelength_m },
+                length_m: *length_m,
+                duration_s: *duration_s,
+                heading: h(heading),
+            },
+        }
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            TrajectorySpec::Polynomial { duration_s, .. } | TrajectorySpec::Sinusoidal { duration_s, .. } => {
+                *duration_s
+            }
+        }
+    }
+
+    /// Its numbers, for the loader's bounds.
+    pub fn numbers(&self) -> Vec<(&'static str, f64)> {
+        match self {
+            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, .. } => {
+                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s)];
+                v.extend(coefficients.iter().map(|c| ("coefficients", *c)));
+                v
+            }
+            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, .. } => vec![
+                ("amplitude_m", *amplitude_m),
+                ("wavelength_m", *wavelength_m),
+                ("length_m", *length_m),
+                ("duration_s", *duration_s),
+            ],
+        }
+    }
+}
+
+/// The team task, resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TeamSpec {
+    pub object: u32,
+    /// Each robot's contact, as a polar angle about the object's centre of mass in its
+    /// frame (rad); robot i at contact i.
+    pub contacts: Vec<f64>,
+    /// Whether the contacts were drawn at random (by the scenario's seed).
+    pub random_contacts: bool,
+    pub trajectory: TrajectorySpec,
+    /// The push starts at this time (the robots are placed at their contacts), s.
+    pub start_s: f64,
+    /// A robot has lost its contact when it has applied no force on the object for this
+    /// long during the push, s.
+    pub loss_s: f64,
+}
+
+/// The contact on `shape` at polar angle `theta` (object frame): analytic on ellipses
+/// and circles, else on the outline's edge (`None` within 5 mm of a corner).
+pub fn contact_on(shape: &Shape, theta: f64) -> Option<Contact> {
+    match shape {
+        Shape::Ellipse { a, b } => Some(Contact::on_ellipse(*a, *b, theta)),
+        Shape::Circle { radius } => Some(Contact::on_ellipse(*radius, *radius, theta)),
+        _ => Contact::on_polygon(&shape.outline(), theta, 0.005),
+    }
+}
+
+/// Where robot i stands at its contact: its centre one body radius (plus `gap`) out
+/// along the outward normal, facing the object (world frame, for the object's pose).
+pub fn robot_at(c: &Contact, object_pose: [f64; 3], model: &RobotModel, gap: f64) -> [f64; 3] {
+    let r = model.body_radius + gap;
+    let local: P2 = [c.p[0] - r * c.n[0], c.p[1] - r * c.n[1]];
+    let (s, co) = object_pose[2].sin_cos();
+    let world = [object_pose[0] + co * local[0] - s * local[1], object_pose[1] + s * local[0] + co * local[1]];
+    let heading = (s * c.n[0] + co * c.n[1]).atan2(co * c.n[0] - s * c.n[1]);
+    [world[0], world[1], heading]
+}
+
+/// The robots of a team task: one per contact, in order.
+pub fn robots(object: &ObjectSpec, contacts: &[f64], model: &RobotModel) -> Option<Vec<RobotSpec>> {
+    contacts
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let c = contact_on(&object.shape, *a)?;
+            Some(RobotSpec { id: i as u32, pose: robot_at(&c, object.pose, model, 0.0), goal: None })
+        })
+        .collect()
+}
