@@ -4,14 +4,17 @@
 //! frames' poses and the plant's contact forces: δ (3.2), E (3.3).
 //!
 //! Contact-loss rule (the thesis's success is "contact maintained for the whole push"):
-//! a robot has lost its contact when, during the push, it has applied no force on the
-//! object (none in the frames' contacts) for `loss_s`. The run goes on to the
-//! trajectory's end either way, so δ and E are measured over the whole push.
+//! a robot has lost its contact when, during the push, its disc has been more than
+//! [`GAP_M`] off the object's outline for `loss_s`. Geometric, not by force: a robot
+//! the push does not need (one at the side on a straight push) rides along touching
+//! with no force, and keeps its contact. The run goes on to the trajectory's end either
+//! way, so δ and E are measured over the whole push.
 
 use crate::{Coordinator, CoordinatorStep};
+use mechanics::geometry as geo;
 use mechanics::grasp::compat::{compatible, grasp_wrenches, task_wrenches};
 use mechanics::grasp::indices::{composed_quality, dexterity, extension, mhd, MhdForm};
-use mechanics::grasp::{metrics, polar_moment_per_area, LimitSurface};
+use mechanics::grasp::{metrics, LimitSurface};
 use mechanics::kinematics::wrap_angle;
 use mechanics::P2;
 use protocol::scenario::{team, TaskSpec, TeamSpec};
@@ -19,6 +22,8 @@ use protocol::{Metrics, TaskKind, TeamContact, WorldFrame};
 
 /// Below this a contact force counts as none, N.
 const TOUCH_N: f64 = 1e-3;
+/// A robot further than this from the object's outline is not touching it, m.
+pub const GAP_M: f64 = 0.01;
 
 /// What the coordinator follows of a team run.
 #[derive(Debug, Default)]
@@ -73,7 +78,8 @@ impl Coordinator {
         let t = spec(&self.sc);
         let o = &self.sc.objects[t.object as usize];
         let contacts: Vec<_> = t.contacts.iter().filter_map(|a| team::contact_on(&o.shape, *a)).collect();
-        let inertia = o.mass * polar_moment_per_area(&o.shape.outline());
+        let outline = o.shape.outline();
+        let inertia = o.mass * geo::polar_moment(&outline) / geo::signed_area(&outline);
         let ls = LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81);
         let mu = o.contact_friction.min(self.sc.robot_model.contact_friction);
         let g = grasp_wrenches(&contacts, mu, ls.gamma, true);
@@ -112,13 +118,24 @@ impl Coordinator {
             let (s0, c0) = start[2].sin_cos();
             let want = [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]];
             watch.errors.push(((pose[0] - want[0]).hypot(pose[1] - want[1]), wrap_angle(pose[2] - want[2]).abs()));
+            let outline =
+                geo::transform(&self.sc.objects[t.object as usize].shape.outline(), pose[0], pose[1], pose[2]);
+            let radius = self.sc.robot_model.body_radius;
             for (i, r) in frame.robots.iter().enumerate().take(watch.robots.len()) {
                 watch.robots[i].push([r.pose.x, r.pose.y]);
+                let centre = [r.pose.x, r.pose.y];
+                let gap = if geo::contains(&outline, centre) {
+                    0.0
+                } else {
+                    geo::dist_to_boundary(&outline, centre) - radius
+                };
+                if gap <= GAP_M {
+                    watch.last_touch[i] = frame.time_s;
+                }
                 let c = frame.contacts.iter().find(|c| c.robot == r.id && c.object == t.object);
                 let touching = c.filter(|c| c.force[0].hypot(c.force[1]) > TOUCH_N);
                 match touching {
                     Some(c) => {
-                        watch.last_touch[i] = frame.time_s;
                         watch.forces[i].push(c.force);
                         watch.points[i].push(c.point);
                         watch.peak_n = watch.peak_n.max(c.force[0].hypot(c.force[1]));

@@ -17,6 +17,23 @@ const PUSH_COLUMNS: [&str; 7] = [
     "replans",
 ];
 
+/// Team pushing (thesis ch. 3): the CSV column and the summary key of each figure;
+/// `compatible` is true/false, `delta` and `energy` are δ (3.2) and E (3.3).
+const TEAM_COLUMNS: [(&str, &str); 12] = [
+    ("compatible", "compatible"),
+    ("delta", "team_delta"),
+    ("energy", "team_energy_n"),
+    ("i_d", "i_d"),
+    ("i_e", "i_e"),
+    ("i_g", "i_g"),
+    ("mhd", "mhd"),
+    ("mhd_cosine", "mhd_cosine"),
+    ("contact_losses", "contact_losses"),
+    ("tracking_rms_m", "tracking_rms_m"),
+    ("tracking_max_m", "tracking_max_m"),
+    ("peak_contact_force_n", "peak_contact_force_n"),
+];
+
 const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -41,9 +58,15 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
     let targets =
         rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
     let variants = rows.iter().any(|r| r.scenario.contains('+'));
+    let team = rows.iter().any(|r| r.outcome.as_ref().is_ok_and(|o| metric(o, "compatible").is_some()));
     let mut s = String::from("scenario,seed,success,reason,sim_time_s,total_time_s,delta_s");
     if variants {
         s += ",baseline_time_s,time_ratio";
+    }
+    if team {
+        for (c, _) in TEAM_COLUMNS {
+            let _ = write!(s, ",{c}");
+        }
     }
     for k in CONSENSUS_COLUMNS.iter().chain(&PUSH_COLUMNS) {
         let _ = write!(s, ",{k}");
@@ -72,6 +95,16 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
                     let ratio = base.zip(metric(o, "total_time_s")).map(|(b, t)| t / b);
                     let _ = write!(s, ",{},{}", opt(base, 3), opt(ratio, 3));
                 }
+                if team {
+                    for (c, k) in TEAM_COLUMNS {
+                        let v = metric(o, k);
+                        let _ = match c {
+                            "compatible" => write!(s, ",{}", v.map_or(String::new(), |v| (v > 0.5).to_string())),
+                            "contact_losses" => write!(s, ",{}", opt(v, 0)),
+                            _ => write!(s, ",{}", opt(v, 6)),
+                        };
+                    }
+                }
                 for k in CONSENSUS_COLUMNS {
                     let _ = write!(s, ",{}", opt(metric(o, k), 3));
                 }
@@ -86,6 +119,9 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
                 let _ = write!(s, "{},{},false,\"error: {}\",,,", r.scenario, r.seed, e.replace('"', "'"));
                 if variants {
                     s += ",,";
+                }
+                if team {
+                    s += &",".repeat(TEAM_COLUMNS.len());
                 }
                 s += &",".repeat(CONSENSUS_COLUMNS.len() + PUSH_COLUMNS.len() + targets);
             }

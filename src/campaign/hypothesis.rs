@@ -62,7 +62,38 @@ impl Confusion {
 /// The Wilcoxon rank-sum (Mann–Whitney U) test, two-sided, normal approximation with a
 /// continuity correction and ties accounted for (MATLAB's `ranksum` for samples this
 /// large). Returns (U of `x`, p).
+///
+/// Hand-written on statrs's normal distribution: statrs's `mannwhitneyu` takes the p as
+/// 2(1 − Φ(|z|)), which is 0 beyond |z| ≈ 8.3 (the campaign's δ gives such z), while
+/// 2Φ(−|z|) keeps its digits; the tests hold the two equal where both are exact.
 pub fn rank_sum(x: &[f64], y: &[f64]) -> Option<(f64, f64)> {
+    let (n1, n2) = (x.len() as f64, y.len() as f64);
+    if x.is_empty() || y.is_empty() {
+        return None;
+    }
+    let all: Vec<f64> = x.iter().chain(y).copied().collect();
+    let r = ranks(&all);
+    let u = r[..x.len()].iter().sum::<f64>() - n1 * (n1 + 1.0) / 2.0;
+    let n = n1 + n2;
+    let mut sorted = all.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mut ties = 0.0;
+    let mut i = 0;
+    while i < sorted.len() {
+        let j = sorted[i..].iter().take_while(|v| **v == sorted[i]).count();
+        ties += (j as f64).powi(3) - j as f64;
+        i += j;
+    }
+    let sigma = (n1 * n2 / 12.0 * ((n + 1.0) - ties / (n * (n - 1.0)))).sqrt();
+    let d = u - n1 * n2 / 2.0;
+    let z = (d.abs() - 0.5).max(0.0) / sigma;
+    let p = 2.0 * statrs::distribution::Normal::standard().cdf(-z);
+    Some((u, p.min(1.0)))
+}
+
+/// statrs's Mann–Whitney U test (two-sided, asymptotic, continuity-corrected), for the
+/// comparison in the tests.
+pub fn rank_sum_statrs(x: &[f64], y: &[f64]) -> Option<(f64, f64)> {
     mannwhitneyu(x, y, MannWhitneyUMethod::AsymptoticInclContinuityCorrection, Alternative::TwoSided).ok()
 }
 
@@ -183,5 +214,15 @@ mod tests {
         let b: Vec<f64> = (0..50).map(|i| f64::from(i) + 40.0).collect();
         assert!(rank_sum(&a, &b).unwrap().1 < 1e-10);
         assert!(rank_sum(&a, &a).unwrap().1 > 0.9);
+        // The same as statrs with ties, where its p is not in the far tail.
+        let (x, y) = ([1.0, 2.0, 2.0, 3.0, 5.0, 8.0, 8.0], [2.0, 4.0, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0]);
+        let (ours, theirs) = (rank_sum(&x, &y).unwrap(), rank_sum_statrs(&x, &y).unwrap());
+        assert!((ours.0 - theirs.0).abs() < 1e-12 && (ours.1 - theirs.1).abs() < 1e-9, "{ours:?} vs {theirs:?}");
+        // Two fully separated groups of 100: z ≈ 12.2, p ≈ 3e-34 — statrs says 0.
+        let a: Vec<f64> = (0..100).map(f64::from).collect();
+        let b: Vec<f64> = (0..100).map(|i| f64::from(i) + 1000.0).collect();
+        let p = rank_sum(&a, &b).unwrap().1;
+        assert!(p > 0.0 && p < 1e-30, "{p:e}");
+        assert_eq!(rank_sum_statrs(&a, &b).unwrap().1, 0.0);
     }
 }

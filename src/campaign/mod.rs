@@ -3,6 +3,7 @@
 //! console table. Runs here; [`csv`] writes results.csv and timing.csv, [`tables`] the
 //! Markdown tables, [`plot`] the box plot.
 
+mod ch3;
 mod csv;
 pub mod hypothesis;
 mod plot;
@@ -130,7 +131,8 @@ fn write_outputs(out: &Path, name: &str, rows: &[Row]) -> Result<(), String> {
     csv::results(&out.join("results.csv"), rows)?;
     csv::timing(&out.join("timing.csv"), rows)?;
     box_plot(&out.join("times.svg"), name, rows).map_err(|e| format!("box plot: {e}"))?;
-    let tables = [("table-2-1.md", table_2_1(rows)), ("by-size.md", size_table(rows))];
+    let tables =
+        [("table-2-1.md", table_2_1(rows)), ("by-size.md", size_table(rows)), ("ch3-tables.md", ch3::tables(rows))];
     for (file, t) in tables {
         if let Some(t) = t {
             std::fs::write(out.join(file), t).map_err(|e| format!("cannot write {file}: {e}"))?;

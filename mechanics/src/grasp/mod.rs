@@ -110,20 +110,6 @@ impl Contact {
     }
 }
 
-/// The polar moment of area per unit area of a polygon about the origin (its centroid
-/// for an outline centred on it), ∫ r² dA / A: an object's J = m × this.
-pub fn polar_moment_per_area(outline: &[P2]) -> f64 {
-    let n = outline.len();
-    let (mut area2, mut i) = (0.0, 0.0);
-    for k in 0..n {
-        let (a, b) = (outline[k], outline[(k + 1) % n]);
-        let cross = a[0] * b[1] - b[0] * a[1];
-        area2 += cross;
-        i += cross * (a[0] * a[0] + a[0] * b[0] + b[0] * b[0] + a[1] * a[1] + a[1] * b[1] + b[1] * b[1]);
-    }
-    (i / 12.0) / (area2 / 2.0)
-}
-
 /// The grasp matrix G ∈ ℝ^{3×2n} of (3.1), (3.12), as its 2n columns (each contact's
 /// tangential then normal column).
 pub fn grasp_matrix(contacts: &[Contact]) -> Vec<Wrench> {
@@ -197,16 +183,6 @@ mod tests {
         assert!((c.p[0] - 0.1).abs() < 1e-12 && (c.p[1] - 0.1 * 0.3f64.tan()).abs() < 1e-12);
         assert_eq!(c.n, [-1.0, 0.0]);
         assert!(Contact::on_polygon(&square, std::f64::consts::FRAC_PI_4, 0.01).is_none(), "a corner");
-    }
-
-    #[test]
-    fn polar_moment_of_a_square_and_a_disc() {
-        // Square of side s: (s² + s²)/12 = s²/6; disc of radius r: r²/2.
-        let sq = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]];
-        assert!((polar_moment_per_area(&sq) - 1.0 / 6.0).abs() < 1e-12);
-        let disc: Vec<P2> =
-            (0..2000).map(|k| f64::from(k) * std::f64::consts::TAU / 2000.0).map(|a| [a.cos(), a.sin()]).collect();
-        assert!((polar_moment_per_area(&disc) - 0.5).abs() < 1e-5);
     }
 
     #[test]

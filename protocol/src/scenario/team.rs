@@ -135,6 +135,11 @@ pub fn robot_at(c: &Contact, object_pose: [f64; 3], model: &RobotModel, gap: f64
     [world[0], world[1], heading]
 }
 
+/// How far off its contact the loader places a robot (the agent closes it when the
+/// push starts), m: clear of the outline, which for curved shapes is a polygon inside
+/// the true boundary.
+pub const PLACEMENT_GAP_M: f64 = 0.001;
+
 /// The robots of a team task: one per contact, in order.
 pub fn robots(object: &ObjectSpec, contacts: &[f64], model: &RobotModel) -> Option<Vec<RobotSpec>> {
     contacts
@@ -142,7 +147,7 @@ pub fn robots(object: &ObjectSpec, contacts: &[f64], model: &RobotModel) -> Opti
         .enumerate()
         .map(|(i, a)| {
             let c = contact_on(&object.shape, *a)?;
-            Some(RobotSpec { id: i as u32, pose: robot_at(&c, object.pose, model, 0.0), goal: None })
+            Some(RobotSpec { id: i as u32, pose: robot_at(&c, object.pose, model, PLACEMENT_GAP_M), goal: None })
         })
         .collect()
 }
