@@ -1,0 +1,106 @@
+//! Team pushing (thesis ch. 3) through the whole runtime, in the harness: robots placed
+//! at their contacts by the loader, the rigid-attachment procedure of §3.1 in the agents,
+//! the coordinator's verdict and metrics from the plant's contact forces.
+//!
+//! - a straight push by three robots behind the ellipse keeps every contact, tracks the
+//!   path to millimetres, and costs E = μ m g (3.3): the floor's friction, measured;
+//! - a configuration the test calls incompatible (the campaign's ellipse-line, seed 2)
+//!   does lose a contact;
+//! - random contacts follow the seed and the §3.1.4 filters;
+//! - misshapen team tasks are refused with the file, line and field.
+
+mod common;
+
+use common::{run_in, scenario, topic, Layout};
+use protocol::scenario::{parse, TaskSpec};
+
+fn m(o: &pushswarm::RunOutcome, k: &str) -> f64 {
+    o.summary.metrics.get(k).unwrap_or_else(|| panic!("no {k} in {:?}", o.summary.metrics))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_straight_push_keeps_every_contact_and_costs_mu_m_g() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_in(&scenario("ch3-compat/ellipse-line.toml"), tmp.path(), Layout::Harness).await;
+    assert!(o.summary.success, "{:?}", o.summary.reason);
+    assert_eq!(m(&o, "compatible"), 1.0);
+    assert_eq!(m(&o, "contact_losses"), 0.0);
+    assert!(m(&o, "tracking_rms_m") < 0.005, "{}", m(&o, "tracking_rms_m"));
+    // E (3.3) is the contacts' mean tangential force: on a straight push at a steady
+    // speed, the floor's friction μ m g = 0.4 × 0.3 kg × 9.81.
+    let mumg = 0.4 * 0.3 * 9.81;
+    assert!(
+        (m(&o, "team_energy_n") - mumg).abs() < 0.05 * mumg,
+        "E = {} N, μ m g = {mumg:.3} N",
+        m(&o, "team_energy_n")
+    );
+    // Nobody slid round the object much: δ (3.2) well under the path's length.
+    assert!(m(&o, "team_delta") < 0.3, "{}", m(&o, "team_delta"));
+    // The frames carry the contact forces the coordinator measured E from.
+    let frames = topic(&o, "/frame");
+    let with_contacts = frames
+        .iter()
+        .filter(|b| protocol::decode::<protocol::WorldFrame>(b).is_ok_and(|f| !f.contacts.is_empty()))
+        .count();
+    assert!(with_contacts > frames.len() / 2, "{with_contacts} of {} frames", frames.len());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_incompatible_configuration_loses_its_contact() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src =
+        std::fs::read_to_string(scenario("ch3-compat/ellipse-line.toml")).unwrap().replace("seed = 1", "seed = 2");
+    let p = tmp.path().join("ellipse-line-2.toml");
+    std::fs::write(&p, src).unwrap();
+    let o = run_in(&p, tmp.path(), Layout::Harness).await;
+    assert_eq!(m(&o, "compatible"), 0.0);
+    assert!(!o.summary.success && m(&o, "contact_losses") >= 1.0, "{}", o.summary.reason);
+    assert!(o.summary.reason.contains("lost its contact"), "{}", o.summary.reason);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn random_contacts_follow_the_seed_and_the_filters() {
+    let src = std::fs::read_to_string(scenario("ch3-compat/hexagon-sine-high.toml")).unwrap();
+    let contacts = |seed: u64| {
+        let sc = protocol::scenario::parse_with_seed("x.toml", &src, Some(seed)).unwrap();
+        let TaskSpec::Team(t) = &sc.task else { panic!("a team task") };
+        assert!(t.random_contacts);
+        (t.contacts.clone(), sc)
+    };
+    let (a, sc) = contacts(3);
+    assert_eq!(a, contacts(3).0);
+    assert_ne!(a, contacts(4).0);
+    // Every contact faces the initial push (its inward normal within ±90° of the
+    // object's velocity early in the push); every robot is clear of the object.
+    let o = &sc.objects[0];
+    let TaskSpec::Team(t) = &sc.task else { unreachable!() };
+    let v0 = t.trajectory.trajectory().body_twist(0.05 * t.trajectory.duration_s());
+    for (i, angle) in a.iter().enumerate() {
+        let c = protocol::scenario::team::contact_on(&o.shape, *angle).unwrap();
+        assert!(c.n[0] * v0[0] + c.n[1] * v0[1] > 0.0, "contact {i} at {angle}: normal {:?}, v0 {v0:?}", c.n);
+        let r = sc.robots[i].pose;
+        assert!(!mechanics::geometry::disc_overlaps_polygon(
+            [r[0], r[1]],
+            sc.robot_model.body_radius,
+            &o.shape.outline()
+        ));
+    }
+}
+
+#[test]
+fn misshapen_team_tasks_are_refused_with_their_field() {
+    let src = std::fs::read_to_string(scenario("ch3-compat/square-line.toml")).unwrap();
+    let bad = |from: &str, to: &str, field: &str| {
+        let s = src.replace(from, to);
+        assert_ne!(s, src, "{from}");
+        let e = parse("bad.toml", &s).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.line.is_some(), "{e}");
+    };
+    bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.2]", "task.contacts");
+    bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.05, 3.1]", "task.contacts");
+    bad("robots = 3", "robots = 12", "task.robots");
+    bad("duration_s = 30.0", "duration_s = 300.0", "task.trajectory.duration_s");
+    bad("length_m = 0.8", "length_m = -1.0", "task.trajectory.length_m");
+    bad("[task]", "[[robots]]\npose = [0.5, 0.5]\n\n[task]", "robots");
+}
