@@ -122,3 +122,77 @@ pub fn write_schemas(dir: &Path) -> std::io::Result<()> {
     }
     Ok(())
 }
+
+/// `pushswarm team-select SCENARIO`: thesis §3.1.6 for a team scenario's object, robots
+/// and trajectory: `candidates` random configurations (seeded by the scenario), the
+/// compatible ones, the best by MHD, refined; prints the chosen contacts (polar angles)
+/// with the test's verdict and the indices, and the scenario's own configuration beside.
+pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
+    use mechanics::grasp::indices::{composed_quality, dexterity, extension, MhdForm};
+    use mechanics::grasp::select::Problem;
+    use mechanics::grasp::LimitSurface;
+    use protocol::scenario::{team, TaskSpec};
+    let sc = match protocol::scenario::load(path) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let TaskSpec::Team(t) = &sc.task else {
+        return fail(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
+    };
+    let mhd_form = match form {
+        "angle" => MhdForm::Angle,
+        "cosine" => MhdForm::Cosine,
+        other => return fail(format!("--mhd {other:?}: \"angle\" or \"cosine\"")),
+    };
+    let o = &sc.objects[t.object as usize];
+    let outline = o.shape.outline();
+    let inertia = o.mass * mechanics::geometry::polar_moment(&outline) / mechanics::geometry::signed_area(&outline);
+    let ls = LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81);
+    let tr = t.trajectory.trajectory();
+    let twists = tr.samples(40);
+    let v0 = tr.body_twist(0.05 * tr.duration_s);
+    let contact_at = |a: f64| team::contact_on(&o.shape, a);
+    let p = Problem {
+        contact_at: &contact_at,
+        robots: t.contacts.len(),
+        robot_radius: sc.robot_model.body_radius,
+        contact_mu: o.contact_friction.min(sc.robot_model.contact_friction),
+        limit_surface: ls,
+        twists: &twists,
+        initial_velocity: [v0[0], v0[1]],
+        mhd_form,
+    };
+    let describe = |name: &str, c: &mechanics::grasp::select::Candidate| {
+        println!(
+            "{name}: contacts {:?} rad, compatible {}, MHD ({form}) {:.4}, I_D {:.3}, I_E {:.5} m², I_G {:.4}",
+            c.angles.iter().map(|a| (a * 1e4).round() / 1e4).collect::<Vec<_>>(),
+            c.compatible,
+            c.mhd,
+            composed_quality(&c.contacts),
+            extension(&c.contacts),
+            dexterity(&c.contacts, ls.gamma)
+        );
+    };
+    match p.evaluate(&t.contacts) {
+        Some(c) => describe("scenario's configuration", &c),
+        None => println!("scenario's configuration: filtered out (overlap, a corner, or a contact facing away from the push)"),
+    }
+    let mut state = sc.seed ^ 0x5e1e_c7ed;
+    let mut draw = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let t0 = std::time::Instant::now();
+    let chosen = p.select(candidates, &mut draw);
+    let took = t0.elapsed().as_secs_f64();
+    match chosen {
+        Some(c) => {
+            describe(&format!("selected from {candidates} candidates in {took:.2} s"), &c);
+            ExitCode::SUCCESS
+        }
+        None => {
+            println!("no compatible configuration among {candidates} candidates ({took:.2} s)");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -219,6 +219,20 @@ enum Cmd {
         #[arg(long, value_parser = commands::parse_pose)]
         from: Option<[f64; 3]>,
     },
+    /// Choose contacts for a team scenario (thesis §3.1.6): random candidates, the
+    /// compatibility filter, the best by MHD, a local refinement; prints the contacts
+    /// and their indices. Exit 1 when no candidate is compatible.
+    ///
+    /// Example: `pushswarm team-select scenarios/thesis/ch3-ellipse-3.toml`
+    TeamSelect {
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 400)]
+        candidates: usize,
+        /// The MHD's form: "angle" (a distance, smaller is better) or "cosine" (as
+        /// printed, (3.7)-(3.8), larger is better).
+        #[arg(long, default_value = "angle")]
+        mhd: String,
+    },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
     /// Exit 0 when identical, 1 when they differ.
@@ -499,6 +513,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
+        Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {
                 run,

@@ -83,15 +83,21 @@ impl Problem<'_> {
         }
     }
 
-    /// §3.1.6: `k` random sorted configurations (angles from `draw`, uniform in [0, 1)),
-    /// the compatible ones, the best by MHD, refined. `None` when no candidate is
-    /// compatible.
+    /// §3.1.6: `k` random sorted configurations that pass filters (a) and (b) (angles
+    /// from `draw`, uniform in [0, 1); at most 1000 `k` draws), the compatible ones, the
+    /// best by MHD, refined. `None` when no candidate is compatible.
     pub fn select(&self, k: usize, draw: &mut dyn FnMut() -> f64) -> Option<Candidate> {
         let mut best: Option<Candidate> = None;
-        for _ in 0..k {
+        let mut admitted = 0;
+        for _ in 0..1000 * k {
+            if admitted == k {
+                break;
+            }
             let mut a: Vec<f64> = (0..self.robots).map(|_| draw() * std::f64::consts::TAU).collect();
             a.sort_by(f64::total_cmp);
-            if let Some(c) = self.evaluate(&a).filter(|c| c.compatible) {
+            let Some(c) = self.evaluate(&a) else { continue };
+            admitted += 1;
+            if let Some(c) = Some(c).filter(|c| c.compatible) {
                 if best.as_ref().is_none_or(|b| self.better(&c, b)) {
                     best = Some(c);
                 }
