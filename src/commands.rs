@@ -175,7 +175,9 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
     };
     match p.evaluate(&t.contacts) {
         Some(c) => describe("scenario's configuration", &c),
-        None => println!("scenario's configuration: filtered out (overlap, a corner, or a contact facing away from the push)"),
+        None => println!(
+            "scenario's configuration: filtered out (overlap, a corner, or a contact facing away from the push)"
+        ),
     }
     let mut state = sc.seed ^ 0x5e1e_c7ed;
     let mut draw = move || {

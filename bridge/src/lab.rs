@@ -87,8 +87,6 @@ pub struct MocapSpec {
     pub silence_s: f64,
     /// A robot stops when its rigid body has been untracked (or absent) this long, s.
     pub lost_body_s: f64,
-    /// The virtual lab's frame rate, Hz (a real Motive streams at its own).
-    pub rate_hz: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -143,7 +141,6 @@ struct RawMocap {
     up_axis: UpAxis,
     silence_s: Option<toml::Spanned<f64>>,
     lost_body_s: Option<toml::Spanned<f64>>,
-    rate_hz: Option<toml::Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -234,7 +231,6 @@ impl Lab {
             up_axis: m.up_axis,
             silence_s: bounded(&m.silence_s, "mocap.silence_s", 0.25, 0.01, MAX_WAIT_S)?,
             lost_body_s: bounded(&m.lost_body_s, "mocap.lost_body_s", 0.25, 0.0, MAX_WAIT_S)?,
-            rate_hz: bounded(&m.rate_hz, "mocap.rate_hz", 100.0, 1.0, 1000.0)?,
         };
         let mut robots = Vec::new();
         for (i, r) in raw.robots.iter().enumerate() {
@@ -318,7 +314,6 @@ impl Lab {
                 up_axis: UpAxis::Y,
                 silence_s: 0.25,
                 lost_body_s: 0.25,
-                rate_hz: (1.0 / scenario.time.tick_s).clamp(1.0, 1000.0),
             },
             robots: scenario
                 .robots
@@ -338,7 +333,7 @@ impl Lab {
     pub fn to_toml(&self) -> String {
         let m = &self.mocap;
         let mut s = format!(
-            "[mocap]\nserver = \"{}\"\nlocal = \"{}\"\nup_axis = \"{}\"\nsilence_s = {:?}\nlost_body_s = {:?}\nrate_hz = {:?}\n",
+            "[mocap]\nserver = \"{}\"\nlocal = \"{}\"\nup_axis = \"{}\"\nsilence_s = {:?}\nlost_body_s = {:?}\n",
             m.server,
             m.local,
             match m.up_axis {
@@ -346,8 +341,7 @@ impl Lab {
                 UpAxis::Z => "z",
             },
             m.silence_s,
-            m.lost_body_s,
-            m.rate_hz
+            m.lost_body_s
         );
         if let Some(g) = m.multicast {
             s += &format!("multicast = \"{g}\"\n");

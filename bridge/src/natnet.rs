@@ -53,8 +53,6 @@ pub enum NatNetError {
     Codec(#[from] natnet::Error),
     #[error("NatNet: message {0} where a frame was expected")]
     NotAFrame(u16),
-    #[error("NatNet: body {0} has a non-finite pose")]
-    NonFinite(i32),
 }
 
 /// Motive's position and quaternion ([x, y, z, w]) of `pose` at height `z`. Y-up maps
@@ -240,10 +238,9 @@ impl Client {
         };
         let mut bodies = Vec::with_capacity(f.rigid_bodies.len());
         for rb in &f.rigid_bodies {
-            let tracked = rb.tracking_valid();
-            if tracked && rb.position.iter().chain(&rb.orientation).any(|v| !v.is_finite()) {
-                return Err(NatNetError::NonFinite(rb.id));
-            }
+            // A body with a non-finite pose counts as untracked (its robot stops; the
+            // others go on), rather than the whole frame being refused.
+            let tracked = rb.tracking_valid() && rb.position.iter().chain(&rb.orientation).all(|v| v.is_finite());
             let (pose, z) =
                 if tracked { from_motive(rb.position, rb.orientation, self.up) } else { (Pose2::default(), 0.0) };
             bodies.push(Body { id: rb.id, pose, z, tracked });

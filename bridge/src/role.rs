@@ -116,7 +116,8 @@ impl Bridge {
             let l = link(r.id)?;
             robot_body.push(l.body);
             let model_limit = i32::from(Model::max_steps_per_s(l.model));
-            limit.push(model_limit.min(scenario.robot_model.max_steps_per_s as i32) as i16);
+            let scenario_limit = i32::try_from(scenario.robot_model.max_steps_per_s).unwrap_or(i32::MAX);
+            limit.push(model_limit.min(scenario_limit).max(0) as i16);
         }
         let object_body = (0..scenario.objects.len() as u32)
             .map(|j| lab.objects.iter().find(|o| o.id == j).map(|o| o.body).ok_or(format!("object {j} not in the lab")))
@@ -164,6 +165,10 @@ impl Bridge {
     /// once the run has started and every robot and object has been seen tracked at
     /// least once (a body lost later keeps its last pose, still, and its robot stops).
     pub fn on_mocap(&mut self, f: &natnet::Frame, now: f64) -> Option<WorldFrame> {
+        if !f.time_s.is_finite() {
+            self.bad_mocap += 1;
+            return None;
+        }
         self.mocap_frames += 1;
         self.last_mocap_at = Some(now);
         let update = |seen: &mut Option<Seen>, body: &natnet::Body| {

@@ -193,3 +193,33 @@ fn speeds_are_clamped_to_each_models_limit_and_bad_commands_are_counted() {
     b.shut_down();
     assert!(b.wheels(0.03).iter().all(|w| w.left_steps_s == 0 && w.stop == Some(Stop::Shutdown)));
 }
+
+#[test]
+fn the_largest_scenario_speed_limit_still_clamps_at_the_firmware() {
+    // The loader refuses more than 1e6 steps/s; at that bound the firmware's limit rules.
+    let src = SCENARIO.replace("max_steps_per_s = 1200", "max_steps_per_s = 1000000");
+    let sc: Scenario = protocol::scenario::parse("two.toml", &src).unwrap();
+    assert!(protocol::scenario::parse("two.toml", &SCENARIO.replace("= 1200", "= 4294967295")).is_err());
+    let lab = Lab::loopback(&sc, 20_000);
+    let keys = Keys::new("t").unwrap();
+    let mut b = Bridge::new(&sc, &lab, keys.clone()).unwrap();
+    b.on_mocap(&mocap(0, 0.0, [true, true]), 0.0);
+    b.start(0.0);
+    for i in ["0", "1"] {
+        b.on_alive("agent", i, true, 0.0);
+    }
+    let f = b.on_mocap(&mocap(1, 0.01, [true, true]), 0.01).unwrap();
+    let (k, bytes) = command(&keys, 0, f.seq, 100.0);
+    b.on_command(&k, &bytes, 0.01).unwrap();
+    // Clamped at the e-puck2 firmware's 1100.
+    assert_eq!(b.wheels(0.02)[0].left_steps_s, 1100);
+}
+
+#[test]
+fn a_non_finite_timestamp_is_counted_not_used() {
+    let (mut b, _) = setup();
+    let mut f = mocap(0, 0.0, [true, true]);
+    f.time_s = f64::NAN;
+    assert!(b.on_mocap(&f, 0.0).is_none());
+    assert_eq!(b.stats(1.0).dropped_frames, 1);
+}

@@ -41,9 +41,13 @@ pub struct Options {
 struct Shared {
     core: Bridge,
     links: Vec<watch::Sender<Command>>,
+    /// Each link's state: the core vouches for its command until a deadline.
+    states: Vec<Arc<LinkState>>,
+    /// The run has ended: the motion-capture client publishes nothing more and leaves.
+    stopping: bool,
     t0: Instant,
     stamp: bool,
-    frame_pub: Option<zenoh::pubsub::Publisher<'static>>,
+    frame_pub: Option<Arc<zenoh::pubsub::Publisher<'static>>>,
     /// The NatNet command socket and the server, for the DISCONNECT at the end.
     natnet: Option<(Arc<UdpSocket>, std::net::SocketAddr)>,
 }
@@ -55,12 +59,18 @@ impl Shared {
     /// Sends every robot's wheels to its link (only what changed goes out at once).
     fn drive(&mut self, only: Option<u32>) {
         let now = self.now();
+        let fresh = links::now_ms() + links::DEADLINE.as_millis() as u64;
         for w in self.core.wheels(now) {
             if only.is_some_and(|r| r != w.robot) {
                 continue;
             }
             let c = command(&w, self.stamp);
-            self.links[w.robot as usize].send_if_modified(|old| std::mem::replace(old, c) != c);
+            if let Some(l) = self.links.get(w.robot as usize) {
+                l.send_if_modified(|old| std::mem::replace(old, c) != c);
+            }
+            if let Some(st) = self.states.get(w.robot as usize) {
+                st.fresh_until_ms.store(fresh, std::sync::atomic::Ordering::Relaxed);
+            }
         }
     }
 }
@@ -105,6 +115,8 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     let shared = Arc::new(Mutex::new(Shared {
         core,
         links: senders,
+        states: states.clone(),
+        stopping: false,
         t0: Instant::now(),
         stamp: opts.stamp_frames,
         frame_pub: None,
@@ -114,6 +126,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     // Whatever ended the run: every robot stopped, the stop sent, the links closed.
     {
         let mut g = lock(&shared);
+        g.stopping = true;
         g.core.shut_down();
         g.drive(None);
         g.links.clear();
@@ -192,7 +205,11 @@ async fn serve(
             w.notify_one();
         })
         .await?;
-    lock(&shared).frame_pub = Some(bus::publisher(s, keys.frame()).await?);
+    // Real time: a frame a slow subscriber cannot take is dropped (the next one
+    // supersedes it), never waited for: the safety loop must not stall behind it.
+    let frame_pub =
+        s.declare_publisher(keys.frame()).congestion_control(zenoh::qos::CongestionControl::Drop).express(true).await?;
+    lock(&shared).frame_pub = Some(Arc::new(frame_pub));
     let mocap = tokio::spawn(mocap_client(lab.clone(), shared.clone(), wake.clone()));
     let _token = s.liveliness().declare_token(keys.alive("simulator", "0")).await?;
     let ctrl_c = super::stop_signal();
@@ -257,7 +274,16 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
     lock(&shared).natnet = Some((cmd.clone(), m.server));
     let data = match m.multicast {
         Some(std::net::SocketAddr::V4(g)) => {
-            let s = UdpSocket::bind(("0.0.0.0", g.port())).await.map_err(|e| format!("NatNet multicast {g}: {e}"))?;
+            // Shared with any other NatNet client on this host (Motive's own PC).
+            let bind = || -> std::io::Result<UdpSocket> {
+                let sock =
+                    socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, Some(socket2::Protocol::UDP))?;
+                sock.set_reuse_address(true)?;
+                sock.bind(&std::net::SocketAddr::from(([0, 0, 0, 0], g.port())).into())?;
+                sock.set_nonblocking(true)?;
+                UdpSocket::from_std(sock.into())
+            };
+            let s = bind().map_err(|e| format!("NatNet multicast {g}: {e}"))?;
             let iface = match m.local {
                 std::net::IpAddr::V4(ip) => ip,
                 _ => std::net::Ipv4Addr::UNSPECIFIED,
@@ -278,6 +304,9 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
     let mut last_sent = Instant::now() - Duration::from_secs(10);
     let mut warned = false;
     loop {
+        if lock(&shared).stopping {
+            return Ok(());
+        }
         if last_sent.elapsed() >= Duration::from_secs(1) {
             let msg =
                 if connected && last_frame.elapsed() < Duration::from_secs(1) { &keepalive[..] } else { &connect[..] };
@@ -296,20 +325,37 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
         let Some((n, on_data)) = got else { continue };
         let d = if on_data { &dbuf[..n] } else { &buf[..n] };
         match Client::message_id(d) {
-            Some(natnet::NAT_SERVERINFO) if client.server_info(d).is_some() => connected = true,
+            Some(natnet::NAT_SERVERINFO) => {
+                if let Some(info) = client.server_info(d) {
+                    connected = true;
+                    if info.protocol_version.major != 4 || info.protocol_version.minor != 1 {
+                        tracing::error!(
+                            "the motion capture streams NatNet {:?}; the bridge decodes 4.1: set Motive's bitstream to 4.1",
+                            info.protocol_version
+                        );
+                    }
+                }
+            }
             Some(natnet::NAT_FRAMEOFDATA) => match client.frame(d) {
                 Ok(f) => {
                     last_frame = Instant::now();
                     connected = true;
-                    let mut g = lock(&shared);
-                    let now = g.now();
-                    if let Some(frame) = g.core.on_mocap(&f, now) {
-                        if let Some(p) = &g.frame_pub {
-                            let _ = p.put(encode(&frame)).wait();
+                    // Encoded under the lock, published after it (a put never holds the
+                    // safety loop).
+                    let out = {
+                        let mut g = lock(&shared);
+                        let now = g.now();
+                        match g.core.on_mocap(&f, now) {
+                            Some(frame) if !g.stopping => {
+                                g.drive(None);
+                                g.frame_pub.clone().map(|p| (p, encode(&frame)))
+                            }
+                            _ => None,
                         }
-                        g.drive(None);
+                    };
+                    if let Some((p, bytes)) = out {
+                        let _ = p.put(bytes).wait();
                     }
-                    drop(g);
                     wake.notify_one();
                 }
                 Err(e) => {

@@ -24,15 +24,45 @@ use tokio::sync::watch;
 pub const RESEND: Duration = Duration::from_millis(100);
 pub const MIN_GAP: Duration = Duration::from_millis(10);
 pub const RETRY: Duration = Duration::from_millis(500);
+/// A link sends zero speeds on its own when the bridge's core has not confirmed the
+/// command for this long (the core's safety loop stalled: a blocked transport, a bug).
+pub const DEADLINE: Duration = Duration::from_millis(300);
+/// A WiFi robot that has sent nothing for this long, while being commanded, is
+/// reconnected (a wedged firmware or a half-open connection takes writes silently).
+pub const SILENT_ROBOT: Duration = Duration::from_secs(1);
+/// How long the final stop waits for the robot's acknowledgement.
+pub const STOP_ACK: Duration = Duration::from_millis(300);
+
+/// Milliseconds since this process's first call.
+pub fn now_ms() -> u64 {
+    static ORIGIN: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    ORIGIN.get_or_init(Instant::now).elapsed().as_millis() as u64
+}
 
 /// What a link has seen, shared with the bridge.
 #[derive(Debug, Default)]
 pub struct LinkState {
     pub sent: AtomicU64,
     pub sensor_packets: AtomicU64,
+    pub acks: AtomicU64,
     pub connects: AtomicU64,
     pub left_steps: AtomicI32,
     pub right_steps: AtomicI32,
+    /// The bridge's core vouches for the current command until then ([`now_ms`]).
+    pub fresh_until_ms: AtomicU64,
+    /// When the robot last sent anything ([`now_ms`]).
+    pub last_rx_ms: AtomicU64,
+}
+
+impl LinkState {
+    /// The command to send now: the bridge's, or zero speeds once it is stale.
+    fn guarded(&self, c: Command) -> Command {
+        if now_ms() > self.fresh_until_ms.load(Ordering::Relaxed) {
+            Command { left_steps_s: 0, right_steps_s: 0, ..c }
+        } else {
+            c
+        }
+    }
 }
 
 /// Drives one e-puck2 over WiFi until `rx`'s sender is dropped.
@@ -49,6 +79,7 @@ pub async fn wifi(robot: u32, addr: SocketAddr, mut rx: watch::Receiver<Command>
             }
         };
         state.connects.fetch_add(1, Ordering::Relaxed);
+        state.last_rx_ms.store(now_ms(), Ordering::Relaxed);
         let _ = sock.set_nodelay(true);
         let (mut rd, mut wr) = sock.into_split();
         let st = state.clone();
@@ -60,6 +91,7 @@ pub async fn wifi(robot: u32, addr: SocketAddr, mut rx: watch::Receiver<Command>
                 if rd.read_exact(&mut id).await.is_err() {
                     return;
                 }
+                st.last_rx_ms.store(now_ms(), Ordering::Relaxed);
                 let ok = match id[0] {
                     epuck2::SENSORS_ID => {
                         let r = rd.read_exact(&mut sensors).await.is_ok();
@@ -71,7 +103,10 @@ pub async fn wifi(robot: u32, addr: SocketAddr, mut rx: watch::Receiver<Command>
                         r
                     }
                     epuck2::IMAGE_ID => rd.read_exact(&mut image).await.is_ok(),
-                    epuck2::ACK_ID => true,
+                    epuck2::ACK_ID => {
+                        st.acks.fetch_add(1, Ordering::Relaxed);
+                        true
+                    }
                     other => {
                         tracing::warn!("robot {robot}: unknown reply id {other:#04x}; reconnecting");
                         false
@@ -93,13 +128,26 @@ pub async fn wifi(robot: u32, addr: SocketAddr, mut rx: watch::Receiver<Command>
                 tokio::time::sleep(gap).await;
             }
             let c = *rx.borrow_and_update();
+            // The final command is the bridge's stop, whatever the deadline says.
+            let c = if closing { c } else { state.guarded(c) };
+            let acks = state.acks.load(Ordering::Relaxed);
             if wr.write_all(&c.encode()).await.is_err() || reader.is_finished() {
                 break false;
             }
             state.sent.fetch_add(1, Ordering::Relaxed);
             last_write = Instant::now();
             if closing {
+                // Wait for the robot's acknowledgement of the stop before closing, so the
+                // close does not reset the connection with the stop still unsent.
+                let t0 = Instant::now();
+                while state.acks.load(Ordering::Relaxed) == acks && t0.elapsed() < STOP_ACK && !reader.is_finished() {
+                    tokio::time::sleep(Duration::from_millis(5)).await;
+                }
                 break true;
+            }
+            if now_ms().saturating_sub(state.last_rx_ms.load(Ordering::Relaxed)) > SILENT_ROBOT.as_millis() as u64 {
+                tracing::warn!("robot {robot} at {addr}: no reply for {SILENT_ROBOT:?}; reconnecting");
+                break false;
             }
         };
         let _ = wr.shutdown().await;
@@ -160,6 +208,7 @@ pub fn serial(
                 continue;
             }
             let c = *rx.borrow_and_update();
+            let c = if closing { c } else { state.guarded(c) };
             let ok = port
                 .write_all(&sercom::exchange(model, c.left_steps_s, c.right_steps_s))
                 .and_then(|_| port.read_exact(&mut reply));
@@ -183,5 +232,23 @@ pub fn serial(
         if rx.has_changed().is_err() {
             return;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_command_the_core_stopped_vouching_for_goes_out_as_zero_speeds() {
+        let st = LinkState::default();
+        let c = Command { left_steps_s: 300, right_steps_s: -300, ..Command::default() };
+        st.fresh_until_ms.store(now_ms() + 10_000, Ordering::Relaxed);
+        assert_eq!(st.guarded(c), c);
+        // The core's safety loop stalled: its deadline passed.
+        st.fresh_until_ms.store(0, Ordering::Relaxed);
+        std::thread::sleep(Duration::from_millis(2));
+        let g = st.guarded(c);
+        assert_eq!((g.left_steps_s, g.right_steps_s, g.request), (0, 0, c.request));
     }
 }

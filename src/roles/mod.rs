@@ -12,17 +12,19 @@ pub use protocol::Clock;
 /// How long roles wait for each other at start-up.
 pub const STARTUP_PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
 
-/// Resolves on Ctrl-C (SIGINT) or SIGTERM: what the bridge and the virtual lab stop on.
+/// Resolves on Ctrl-C (SIGINT), SIGTERM or SIGHUP (a lost terminal): what the bridge and
+/// the virtual lab stop on.
 pub async fn stop_signal() {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => tokio::select! {
+        match (signal(SignalKind::terminate()), signal(SignalKind::hangup())) {
+            (Ok(mut term), Ok(mut hup)) => tokio::select! {
                 _ = tokio::signal::ctrl_c() => {}
                 _ = term.recv() => {}
+                _ = hup.recv() => {}
             },
-            Err(_) => {
+            _ => {
                 let _ = tokio::signal::ctrl_c().await;
             }
         }

@@ -61,6 +61,8 @@ struct Shared {
     robot_links: usize,
     idle_since: Option<Instant>,
     frames: u64,
+    /// The newest frame sent (what a frame request gets: asking must not step the stream).
+    last_frame: Option<Vec<u8>>,
 }
 
 impl Shared {
@@ -98,6 +100,7 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
         robot_links: 0,
         idle_since: None,
         frames: 0,
+        last_frame: None,
     }));
     let udp =
         Arc::new(UdpSocket::bind(lab.mocap.server).await.map_err(|e| format!("NatNet {}: {e}", lab.mocap.server))?);
@@ -139,6 +142,7 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
             let now = g.now();
             g.lab.step();
             let d = g.lab.frame(now)?;
+            g.last_frame = Some(d.clone());
             g.frames += 1;
             g.clients.retain(|_, t| t.elapsed() < CLIENT_TIMEOUT);
             let idle = g.ever_clients > 0 && g.clients.is_empty() && g.robot_links == 0;
@@ -221,11 +225,7 @@ async fn serve_natnet(udp: Arc<UdpSocket>, shared: Arc<Mutex<Shared>>) {
                 None
             }
             Ok(Request::ModelDef) => Some(model.clone()),
-            Ok(Request::Frame) => {
-                let mut g = lock(&shared);
-                let now = g.now();
-                g.lab.frame(now).ok()
-            }
+            Ok(Request::Frame) => lock(&shared).last_frame.clone(),
             Ok(Request::Command(c)) => Some(Server::response(&c)),
             Ok(Request::Unknown(_)) => Some(vec![100, 0, 0, 0]),
             Err(_) => None,
