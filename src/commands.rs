@@ -130,7 +130,6 @@ pub fn write_schemas(dir: &Path) -> std::io::Result<()> {
 pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
     use mechanics::grasp::indices::{composed_quality, dexterity, extension, MhdForm};
     use mechanics::grasp::select::Problem;
-    use mechanics::grasp::LimitSurface;
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
@@ -145,9 +144,7 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
         other => return fail(format!("--mhd {other:?}: \"angle\" or \"cosine\"")),
     };
     let o = &sc.objects[t.object as usize];
-    let outline = o.shape.outline();
-    let inertia = o.mass * mechanics::geometry::polar_moment(&outline) / mechanics::geometry::signed_area(&outline);
-    let ls = LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81);
+    let ls = team::limit_surface(o);
     let tr = t.trajectory.trajectory();
     let twists = tr.samples(40);
     let v0 = tr.body_twist(0.05 * tr.duration_s);
@@ -156,7 +153,7 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
         contact_at: &contact_at,
         robots: t.contacts.len(),
         robot_radius: sc.robot_model.body_radius,
-        contact_mu: o.contact_friction.min(sc.robot_model.contact_friction),
+        contact_mu: team::contact_mu(o, &sc.robot_model),
         limit_surface: ls,
         twists: &twists,
         initial_velocity: [v0[0], v0[1]],

@@ -20,13 +20,8 @@ pub fn reference(
     radius: f64,
     t: f64,
 ) -> ([f64; 2], [f64; 2], f64) {
-    let tr = trajectory.trajectory();
-    let tau = (t - start_s).max(0.0);
-    let rel = tr.pose(tau);
-    let tw = tr.twist(tau);
-    let (s0, c0) = start[2].sin_cos();
-    let x = [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]];
-    let v = [c0 * tw[0] - s0 * tw[1], s0 * tw[0] + c0 * tw[1]];
+    let (x, tw) = trajectory.trajectory().world(start, (t - start_s).max(0.0));
+    let v = [tw[0], tw[1]];
     let (s, co) = x[2].sin_cos();
     let q = [c.point[0] - radius * c.normal[0], c.point[1] - radius * c.normal[1]];
     let rq = [co * q[0] - s * q[1], s * q[0] + co * q[1]];

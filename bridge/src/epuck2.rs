@@ -67,14 +67,23 @@ pub enum PacketError {
     SensorLength(usize),
 }
 
+/// A wheel speed in steps/s from rad/s: one step is 2π / `steps_per_rev` rad, rounded
+/// to whole steps/s and clamped to ±`limit`.
+pub fn steps_per_s(rad_s: f64, steps_per_rev: u32, limit: i16) -> i16 {
+    let s = (rad_s / std::f64::consts::TAU * f64::from(steps_per_rev)).round();
+    let lim = f64::from(limit.max(0));
+    s.clamp(-lim, lim) as i16
+}
+
+/// The inverse of [`steps_per_s`]: rad/s of a speed in steps/s.
+pub fn rad_per_s(steps_s: i16, steps_per_rev: u32) -> f64 {
+    f64::from(steps_s) * std::f64::consts::TAU / f64::from(steps_per_rev)
+}
+
 impl Command {
-    /// Wheel speeds from rad/s: one step is 2π / `steps_per_rev` rad, rounded to whole
-    /// steps/s and clamped to the firmware's limit.
+    /// Wheel speeds from rad/s ([`steps_per_s`]), clamped to the firmware's limit.
     pub fn wheels(left_rad_s: f64, right_rad_s: f64, steps_per_rev: u32) -> Self {
-        let steps = |w: f64| {
-            let s = (w / std::f64::consts::TAU * f64::from(steps_per_rev)).round();
-            s.clamp(-f64::from(MAX_STEPS_PER_S), f64::from(MAX_STEPS_PER_S)) as i16
-        };
+        let steps = |w: f64| steps_per_s(w, steps_per_rev, MAX_STEPS_PER_S);
         Self {
             request: Request { image: false, sensors: true },
             left_steps_s: steps(left_rad_s),

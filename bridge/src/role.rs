@@ -281,11 +281,7 @@ impl Bridge {
     }
 
     pub fn on_summary(&mut self, key: &str, bytes: &[u8]) -> bool {
-        let Some(s) = self.rejects.decode::<RunSummary>(key, bytes) else { return false };
-        if s.run != self.keys.run() {
-            self.rejects.reject(key, Reject::OtherRun);
-            return false;
-        }
+        let Some(s) = self.rejects.decode_summary(key, bytes, self.keys.run()) else { return false };
         self.summary.get_or_insert(s);
         true
     }
@@ -381,11 +377,7 @@ impl Bridge {
                 (None, Some(c)) => c,
                 (_, c) => (0.0, 0.0, c.map_or(u64::MAX, |c| c.2)),
             };
-            let steps = |w: f64| {
-                let s = (w / std::f64::consts::TAU * f64::from(self.steps_per_rev)).round();
-                let lim = f64::from(self.limit[r]);
-                s.clamp(-lim, lim) as i16
-            };
+            let steps = |w: f64| crate::epuck2::steps_per_s(w, self.steps_per_rev, self.limit[r]);
             let mocap_frame = self.mocap_of_seq.iter().find(|(s, _)| *s == seq).map(|(_, n)| *n);
             out.push(Wheels { robot: r as u32, left_steps_s: steps(l), right_steps_s: steps(rr), stop, mocap_frame });
         }

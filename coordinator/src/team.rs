@@ -14,7 +14,7 @@ use crate::{Coordinator, CoordinatorStep};
 use mechanics::geometry as geo;
 use mechanics::grasp::compat::{compatible, grasp_wrenches, task_wrenches};
 use mechanics::grasp::indices::{composed_quality, dexterity, extension, mhd, MhdForm};
-use mechanics::grasp::{metrics, LimitSurface};
+use mechanics::grasp::metrics;
 use mechanics::kinematics::wrap_angle;
 use mechanics::P2;
 use protocol::scenario::{team, TaskSpec, TeamSpec};
@@ -78,10 +78,8 @@ impl Coordinator {
         let t = spec(&self.sc);
         let o = &self.sc.objects[t.object as usize];
         let contacts: Vec<_> = t.contacts.iter().filter_map(|a| team::contact_on(&o.shape, *a)).collect();
-        let outline = o.shape.outline();
-        let inertia = o.mass * geo::polar_moment(&outline) / geo::signed_area(&outline);
-        let ls = LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81);
-        let mu = o.contact_friction.min(self.sc.robot_model.contact_friction);
+        let ls = team::limit_surface(o);
+        let mu = team::contact_mu(o, &self.sc.robot_model);
         let g = grasp_wrenches(&contacts, mu, ls.gamma, true);
         let w = task_wrenches(&ls, &t.trajectory.trajectory().samples(40), ls.gamma);
         let n = contacts.len();
@@ -113,10 +111,7 @@ impl Coordinator {
         if let (Some(o), true) = (o, frame.time_s >= t.start_s && frame.time_s <= end) {
             let pose = [o.pose.x, o.pose.y, o.pose.theta];
             watch.object.push(pose);
-            let start = self.sc.objects[t.object as usize].pose;
-            let rel = tr.pose(frame.time_s - t.start_s);
-            let (s0, c0) = start[2].sin_cos();
-            let want = [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]];
+            let (want, _) = tr.world(self.sc.objects[t.object as usize].pose, frame.time_s - t.start_s);
             watch.errors.push(((pose[0] - want[0]).hypot(pose[1] - want[1]), wrap_angle(pose[2] - want[2]).abs()));
             let outline =
                 geo::transform(&self.sc.objects[t.object as usize].shape.outline(), pose[0], pose[1], pose[2]);

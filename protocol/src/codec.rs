@@ -116,6 +116,16 @@ impl RejectCounter {
         }
     }
 
+    /// A run summary, if it decodes and is run `run`'s (another run's is rejected).
+    pub fn decode_summary(&self, key: &str, bytes: &[u8], run: &str) -> Option<crate::RunSummary> {
+        let s = self.decode::<crate::RunSummary>(key, bytes)?;
+        if s.run != run {
+            self.reject(key, Reject::OtherRun);
+            return None;
+        }
+        Some(s)
+    }
+
     /// Counts and logs a message that decoded but does not fit the run.
     pub fn reject(&self, key: &str, why: Reject) {
         self.count_as(key, why, why.as_str());

@@ -195,6 +195,9 @@ impl Plant {
     /// once (an object and a wall, two objects) has J split by their normal impulses.
     fn accrue_contacts(&mut self) {
         let n_obj = self.objects.len();
+        if n_obj == 0 {
+            return;
+        }
         for (r, robot) in self.robots.iter().enumerate() {
             let rb = &self.world.bodies[robot.handle];
             let v = rb.linvel();

@@ -201,11 +201,7 @@ impl Simulator {
     /// The run's summary: the simulator stops before its next step. Another run's
     /// summary is rejected.
     pub fn on_summary(&mut self, key: &str, bytes: &[u8]) -> bool {
-        let Some(s) = self.rejects.decode::<RunSummary>(key, bytes) else { return false };
-        if s.run != self.keys.run() {
-            self.rejects.reject(key, Reject::OtherRun);
-            return false;
-        }
+        let Some(s) = self.rejects.decode_summary(key, bytes, self.keys.run()) else { return false };
         self.summary.get_or_insert(s);
         true
     }

@@ -35,7 +35,7 @@ pub struct VirtualLab {
     speeds: Vec<[i16; 2]>,
     encoders: Vec<[f64; 2]>,
     max_steps: f64,
-    steps_per_rev: f64,
+    steps_per_rev: u32,
     tick_s: f64,
     frame_number: i32,
     sent: VecDeque<(i32, f64)>,
@@ -76,7 +76,7 @@ impl VirtualLab {
             speeds: vec![[0; 2]; n],
             encoders: vec![[0.0; 2]; n],
             max_steps: f64::from(m.max_steps_per_s.min(epuck2::MAX_STEPS_PER_S as u32)),
-            steps_per_rev: f64::from(m.steps_per_rev),
+            steps_per_rev: m.steps_per_rev,
             tick_s: scenario.time.tick_s,
             frame_number: 0,
             sent: VecDeque::with_capacity(SENT_KEPT),
@@ -104,7 +104,7 @@ impl VirtualLab {
         } else {
             let lim = self.max_steps as i16;
             self.speeds[robot] = [c.left_steps_s.clamp(-lim, lim), c.right_steps_s.clamp(-lim, lim)];
-            let rad = |s: i16| f64::from(s) * std::f64::consts::TAU / self.steps_per_rev;
+            let rad = |s: i16| epuck2::rad_per_s(s, self.steps_per_rev);
             self.plant.set_command(robot as u32, rad(self.speeds[robot][0]), rad(self.speeds[robot][1]));
         }
         if let Some(s) = epuck2::read_latency_stamp(&c).filter(|s| self.last_stamp[robot] != Some(*s)) {

@@ -87,6 +87,17 @@ impl Trajectory {
         [dx, dy * dx, omega]
     }
 
+    /// The pose and world twist at time `t` for an object that starts at `start`
+    /// ([x, y, θ], world): the relative pose and twist carried into the world frame.
+    pub fn world(&self, start: [f64; 3], t: f64) -> ([f64; 3], [f64; 3]) {
+        let (rel, tw) = (self.pose(t), self.twist(t));
+        let (s0, c0) = start[2].sin_cos();
+        (
+            [start[0] + c0 * rel[0] - s0 * rel[1], start[1] + s0 * rel[0] + c0 * rel[1], start[2] + rel[2]],
+            [c0 * tw[0] - s0 * tw[1], s0 * tw[0] + c0 * tw[1], tw[2]],
+        )
+    }
+
     /// The body-frame twist at time `t` (what (3.4) takes).
     pub fn body_twist(&self, t: f64) -> [f64; 3] {
         let [vx, vy, w] = self.twist(t);

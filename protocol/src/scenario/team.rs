@@ -114,6 +114,20 @@ pub struct TeamSpec {
     pub loss_s: f64,
 }
 
+/// The object's ellipsoidal limit surface (3.4)/(3.21): its floor friction, mass and
+/// the inertia of a uniform lamina of its outline.
+pub fn limit_surface(o: &ObjectSpec) -> mechanics::grasp::LimitSurface {
+    use mechanics::geometry as geo;
+    let outline = o.shape.outline();
+    let inertia = o.mass * geo::polar_moment(&outline) / geo::signed_area(&outline);
+    mechanics::grasp::LimitSurface::new(o.floor_friction, o.mass, inertia, 9.81)
+}
+
+/// The robot–object friction: the plant combines the two materials' by their minimum.
+pub fn contact_mu(o: &ObjectSpec, model: &RobotModel) -> f64 {
+    o.contact_friction.min(model.contact_friction)
+}
+
 /// The contact on `shape` at polar angle `theta` (object frame): analytic on ellipses
 /// and circles, else on the outline's edge (`None` within 5 mm of a corner).
 pub fn contact_on(shape: &Shape, theta: f64) -> Option<Contact> {
