@@ -195,3 +195,66 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
         }
     }
 }
+
+/// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
+/// a team scenario's object, task and number of robots, by the global search of
+/// `mechanics::grasp::optimise`; prints the optimum beside the scenario's own contacts.
+pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clearance_m: f64) -> ExitCode {
+    use mechanics::grasp::optimise::{Placed, Placement};
+    use protocol::scenario::{team, TaskSpec};
+    let sc = match protocol::scenario::load(path) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let TaskSpec::Team(t) = &sc.task else {
+        return fail(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
+    };
+    if !(4..=720).contains(&grid) || !(1..=1000).contains(&polish) {
+        return fail(format!("--grid {grid} must be in 4..=720 and --polish {polish} in 1..=1000"));
+    }
+    if !(effort.is_finite() && effort > 0.0 && effort <= 1e3) || !(clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m)) {
+        return fail(format!("--effort {effort} must be in (0, 1000] and --clearance-m {clearance_m} in [0, 1]"));
+    }
+    let o = &sc.objects[t.object as usize];
+    let twists = t.trajectory.trajectory().samples(40);
+    let contact_at = |a: f64| team::contact_on(&o.shape, a);
+    let p = Placement {
+        contact_at: &contact_at,
+        robots: t.contacts.len(),
+        robot_radius: sc.robot_model.body_radius,
+        clearance_m,
+        min_gap_rad: 0.0,
+        contact_mu: team::contact_mu(o, &sc.robot_model),
+        limit_surface: team::limit_surface(o),
+        twists: &twists,
+        effort_weight: effort,
+    };
+    let describe = |name: &str, c: &Placed| {
+        println!(
+            "{name}: contacts {:?} rad, cost {:.5}, wrench residual RMS {:.4} N, peak contact force {:.3} N",
+            c.angles.iter().map(|a| (a * 1e4).round() / 1e4).collect::<Vec<_>>(),
+            c.cost,
+            c.residual_rms_n,
+            c.peak_force_n
+        );
+    };
+    let mut own = t.contacts.clone();
+    own.sort_by(|a, b| b.total_cmp(a));
+    match p.evaluate(&own) {
+        Some(c) => describe("scenario's contacts", &c),
+        None => println!("scenario's contacts: not admissible (robots closer than 2r + {clearance_m} m)"),
+    }
+    let t0 = std::time::Instant::now();
+    let found = p.optimise(grid, polish);
+    let took = t0.elapsed().as_secs_f64();
+    match found {
+        Some(o) => {
+            describe(&format!("optimum ({} grid placements, {polish} refined, {took:.2} s)", o.evaluated), &o.best);
+            ExitCode::SUCCESS
+        }
+        None => {
+            println!("no admissible placement of {} robots ({took:.2} s)", t.contacts.len());
+            ExitCode::from(1)
+        }
+    }
+}

@@ -233,6 +233,28 @@ enum Cmd {
         #[arg(long, default_value = "angle")]
         mhd: String,
     },
+    /// Place a team scenario's robots for its task (thesis §3.2.1, (3.16)-(3.19)): the
+    /// contact angles that give the object the wrench each motion of the task needs with
+    /// the least force, the robots apart; a global grid search, then a pattern search from
+    /// the best grid points. Prints the optimum and the scenario's own contacts. Exit 1
+    /// when no placement is admissible.
+    ///
+    /// Example: `pushswarm team-optimise scenarios/thesis/ch3-bspline-3-guess.toml`
+    TeamOptimise {
+        scenario: PathBuf,
+        /// Grid angles per turn (36: every 10°).
+        #[arg(long, default_value_t = 36)]
+        grid: usize,
+        /// How many of the best grid placements the pattern search refines.
+        #[arg(long, default_value_t = 20)]
+        polish: usize,
+        /// ρ, the force effort's weight against the wrench residual.
+        #[arg(long, default_value_t = 0.01)]
+        effort: f64,
+        /// The robots' centres at least 2 r + this apart, m.
+        #[arg(long, default_value_t = 0.005)]
+        clearance_m: f64,
+    },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
     /// Exit 0 when identical, 1 when they differ.
@@ -514,6 +536,9 @@ fn main() -> ExitCode {
         }
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
+        Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m } => {
+            commands::team_optimise(&scenario, grid, polish, effort, clearance_m)
+        }
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {
                 run,

@@ -169,6 +169,8 @@ fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
     match decode::<RunSummary>(bytes) {
         Ok(mut s) => {
             s.metrics.report = None;
+            s.metrics.force_qp_median_us = None;
+            s.metrics.force_qp_p99_us = None;
             // Liveliness and strays are not recorded: the replay cannot see them.
             s.agent_events.clear();
             s.rejected_by_reason.clear();

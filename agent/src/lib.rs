@@ -194,6 +194,27 @@ impl Agent {
                     None => ((0.0, 0.0), Behaviour::Goto, AgentState::NoGoal, None),
                 }
             }
+            (TaskKind::Team { object, start, trajectory, start_s, contacts, procedure, gains }, Some(me))
+                if *procedure == protocol::scenario::Procedure::Force =>
+            {
+                let task = protocol::scenario::team::ForceTask::of(
+                    &self.scenario,
+                    *object,
+                    *start,
+                    trajectory,
+                    *start_s,
+                    contacts,
+                    *gains,
+                );
+                match (frame.objects.iter().find(|o| o.id == *object), task) {
+                    (Some(o), Some(task)) => {
+                        let b = self.scenario.controller.goto.lookahead_m;
+                        let (w, st) = team::force_step(self.id, &me.pose, o, &task, frame.time_s, b, &self.drive);
+                        (w, Behaviour::Team, st, None)
+                    }
+                    _ => ((0.0, 0.0), Behaviour::Team, AgentState::NoObject, None),
+                }
+            }
             (TaskKind::Team { start, trajectory, start_s, contacts, .. }, Some(me)) => {
                 match contacts.iter().find(|c| c.robot == self.id) {
                     Some(c) => {

@@ -6,9 +6,11 @@
 //! the single-integrator → unicycle feedback linearization about the point b ahead
 //! (thesis §3.2.2), with the reference's velocity fed forward.
 
+use mechanics::grasp::control;
 use mechanics::kinematics::{feedback_linearize, DiffDrive};
+use protocol::scenario::team::ForceTask;
 use protocol::scenario::TrajectorySpec;
-use protocol::{AgentState, Pose2, TeamContact};
+use protocol::{AgentState, ObjectState, Pose2, TeamContact};
 
 /// Where robot `c` should be at time `t` (s, run time): its centre's position, velocity
 /// and heading (facing its contact), from the object's start pose and trajectory.
@@ -60,6 +62,46 @@ pub fn rigid_step(
     (drive.wheels(lin, ang), AgentState::Tracking, err)
 }
 
+/// The force procedure, thesis §3.2.2, for robot `me_id` at `me`: the contact forces of
+/// [`protocol::scenario::team::force_distribution`], then the robot's law (3.25), u = K_PR (p* − p) + K_VR R_o f
+/// (the contact's own force block, [`control::robot_command`]), tracked through the
+/// feedback linearization about the point b ahead (the P term acts on that point, with
+/// p*'s own point b along the contact's normal, so the robot keeps facing its contact).
+///
+/// Two choices the thesis leaves open, both measured on `scenarios/thesis/ch3-*.toml`:
+/// p* is the robot's place at its contact on the object's *desired* pose (on the current
+/// pose, the P term only keeps the robot on a lagging object and nothing corrects the
+/// lag), and u adds p*'s own velocity along the desired motion, which (3.25) lacks
+/// (without it a robot trails its place by |v|/K_PR). Returns the wheel speeds and the
+/// state.
+pub fn force_step(
+    me_id: u32,
+    me: &Pose2,
+    object: &ObjectState,
+    task: &ForceTask,
+    t: f64,
+    b: f64,
+    drive: &DiffDrive,
+) -> ((f64, f64), AgentState) {
+    if t < task.start_s {
+        return ((0.0, 0.0), AgentState::Holding);
+    }
+    let Some(i) = task.contacts.iter().position(|k| k.robot == me_id) else {
+        return ((0.0, 0.0), AgentState::NoGoal);
+    };
+    let (forces, _) = protocol::scenario::team::force_distribution(object, task, t);
+    let k = &task.contacts[i];
+    let (p, v, heading) = reference(k, task.start, task.trajectory, task.start_s, task.radius, t);
+    let (hs, hc) = heading.sin_cos();
+    let (ms, mc) = me.theta.sin_cos();
+    let pb_star = [p[0] + b * hc, p[1] + b * hs];
+    let pb = [me.x + b * mc, me.y + b * ms];
+    let g = &task.gains;
+    let u = control::robot_command(pb_star, pb, object.pose.theta, forces[i], g.kp_robot, g.kv_robot); // (3.25)
+    let (lin, ang) = feedback_linearize(me.theta, [u[0] + v[0], u[1] + v[1]], b);
+    (drive.wheels(lin, ang), AgentState::Tracking)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -75,6 +117,7 @@ mod tests {
             length_m: 1.0,
             duration_s: 10.0,
             heading: HeadingSpec::Constant,
+            direction_rad: 0.0,
         };
         let start = [1.0, 0.0, std::f64::consts::FRAC_PI_2];
         let (p, v, h) = reference(&c, start, &tr, 2.0, 0.037, 0.0);

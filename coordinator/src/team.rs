@@ -8,7 +8,9 @@
 //! [`GAP_M`] off the object's outline for `loss_s`. Geometric, not by force: a robot
 //! the push does not need (one at the side on a straight push) rides along touching
 //! with no force, and keeps its contact. The run goes on to the trajectory's end either
-//! way, so δ and E are measured over the whole push.
+//! way, so δ and E are measured over the whole push. Under the force procedure (§3.2)
+//! a robot is also not counted off while the force QP gives it less than [`NEEDED_N`]:
+//! its law (3.25) then only tracks its place, and nothing asks it to touch.
 
 use crate::{Coordinator, CoordinatorStep};
 use mechanics::geometry as geo;
@@ -17,11 +19,14 @@ use mechanics::grasp::indices::{composed_quality, dexterity, extension, mhd, Mhd
 use mechanics::grasp::metrics;
 use mechanics::kinematics::wrap_angle;
 use mechanics::P2;
-use protocol::scenario::{team, TaskSpec, TeamSpec};
+use protocol::scenario::team::{force_distribution, ForceTask};
+use protocol::scenario::{team, Procedure, TaskSpec, TeamSpec};
 use protocol::{Metrics, TaskKind, TeamContact, WorldFrame};
 
 /// Below this a contact force counts as none, N.
 const TOUCH_N: f64 = 1e-3;
+/// Force procedure: a robot the QP asks for less than this is not needed, N.
+const NEEDED_N: f64 = 0.02;
 /// A robot further than this from the object's outline is not touching it, m.
 pub const GAP_M: f64 = 0.01;
 
@@ -37,6 +42,9 @@ pub(crate) struct TeamWatch {
     points: Vec<Vec<P2>>,
     errors: Vec<(f64, f64)>,
     peak_n: f64,
+    /// Force procedure: the QP's residual and solve time (µs) per frame.
+    residuals: Vec<f64>,
+    qp_us: Vec<f64>,
 }
 
 fn spec(sc: &protocol::Scenario) -> &TeamSpec {
@@ -70,6 +78,8 @@ impl Coordinator {
             trajectory: t.trajectory.clone(),
             start_s: t.start_s,
             contacts,
+            procedure: t.procedure,
+            gains: t.gains,
         }
     }
 
@@ -116,6 +126,21 @@ impl Coordinator {
             let outline =
                 geo::transform(&self.sc.objects[t.object as usize].shape.outline(), pose[0], pose[1], pose[2]);
             let radius = self.sc.robot_model.body_radius;
+            // Force procedure: the forces the agents' QP asks of each robot, this frame.
+            let asked: Option<Vec<P2>> = (t.procedure == Procedure::Force).then(|| {
+                let TaskKind::Team { contacts, .. } = &self.current else { return Vec::new() };
+                let start = self.sc.objects[t.object as usize].pose;
+                let Some(task) =
+                    ForceTask::of(&self.sc, t.object, start, &t.trajectory, t.start_s, contacts, t.gains)
+                else {
+                    return Vec::new();
+                };
+                let t0 = std::time::Instant::now();
+                let (forces, residual) = force_distribution(o, &task, frame.time_s);
+                watch.qp_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                watch.residuals.push(residual);
+                forces
+            });
             for (i, r) in frame.robots.iter().enumerate().take(watch.robots.len()) {
                 watch.robots[i].push([r.pose.x, r.pose.y]);
                 let centre = [r.pose.x, r.pose.y];
@@ -124,7 +149,10 @@ impl Coordinator {
                 } else {
                     geo::dist_to_boundary(&outline, centre) - radius
                 };
-                if gap <= GAP_M {
+                // Under the force procedure a robot the QP gives no force is not pushing
+                // by design: being off the object then is no loss.
+                let idle = asked.as_ref().is_some_and(|f| f.get(i).is_some_and(|f| f[0].hypot(f[1]) < NEEDED_N));
+                if gap <= GAP_M || idle {
                     watch.last_touch[i] = frame.time_s;
                 }
                 let c = frame.contacts.iter().find(|c| c.robot == r.id && c.object == t.object);
@@ -162,6 +190,7 @@ impl Coordinator {
             None if w.object.is_empty() => "the object was not in the frames".to_string(),
             None => "every robot kept its contact for the whole push".to_string(),
         };
+        let qp_us = (!w.qp_us.is_empty()).then(|| mechanics::stats::median_p99(&mut w.qp_us.clone()));
         let n = w.errors.len().max(1) as f64;
         let rms = |f: fn(&(f64, f64)) -> f64| (w.errors.iter().map(|e| f(e).powi(2)).sum::<f64>() / n).sqrt();
         let max = |f: fn(&(f64, f64)) -> f64| w.errors.iter().map(f).fold(0.0, f64::max);
@@ -176,6 +205,11 @@ impl Coordinator {
             tracking_rms_rad: Some(rms(|e| e.1)),
             tracking_max_rad: Some(max(|e| e.1)),
             peak_contact_force_n: Some(w.peak_n),
+            qp_residual_rms_n: (!w.residuals.is_empty())
+                .then(|| (w.residuals.iter().map(|r| r * r).sum::<f64>() / w.residuals.len() as f64).sqrt()),
+            qp_residual_max_n: (!w.residuals.is_empty()).then(|| w.residuals.iter().copied().fold(0.0, f64::max)),
+            force_qp_median_us: qp_us.map(|m| m.0),
+            force_qp_p99_us: qp_us.map(|m| m.1),
             total_time_s: Some(frame.time_s),
             ..w.judged
         };

@@ -330,6 +330,10 @@ pub enum TaskKind {
         trajectory: crate::scenario::TrajectorySpec,
         start_s: f64,
         contacts: Vec<TeamContact>,
+        #[serde(default)]
+        procedure: crate::scenario::Procedure,
+        #[serde(default)]
+        gains: crate::scenario::ForceGains,
     },
     /// The run is over: stop.
     Done,

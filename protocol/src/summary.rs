@@ -150,6 +150,18 @@ pub struct Metrics {
     /// Team: the largest contact force of any robot over the push, N.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peak_contact_force_n: Option<f64>,
+    /// Team, force procedure: the residual ‖F_o,d − G F_c‖ of the force QP (3.22) over
+    /// the push, RMS and max, N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qp_residual_rms_n: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qp_residual_max_n: Option<f64>,
+    /// Team, force procedure: the force QP's solve time per tick (the coordinator's own
+    /// solve of the QP every agent solves), median and p99, µs. Wall clock.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_qp_median_us: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_qp_p99_us: Option<f64>,
 
     /// The simulator's end-of-run report (filled by the launcher).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -178,5 +190,11 @@ impl crate::PushReport {
 
 /// The run metrics that are wall-clock figures (they differ between two runs of the same
 /// scenario and seed); every other metric is a function of scenario and seed.
-pub const WALL_CLOCK_METRICS: [&str; 4] =
-    ["planning_time_s", "mpc_solve_median_ms", "mpc_solve_p99_ms", "mpc_solve_max_ms"];
+pub const WALL_CLOCK_METRICS: [&str; 6] = [
+    "planning_time_s",
+    "mpc_solve_median_ms",
+    "mpc_solve_p99_ms",
+    "mpc_solve_max_ms",
+    "force_qp_median_us",
+    "force_qp_p99_us",
+];

@@ -19,7 +19,7 @@ const PUSH_COLUMNS: [&str; 7] = [
 
 /// Team pushing (thesis ch. 3): the CSV column and the summary key of each figure;
 /// `compatible` is true/false, `delta` and `energy` are δ (3.2) and E (3.3).
-const TEAM_COLUMNS: [(&str, &str); 12] = [
+const TEAM_COLUMNS: [(&str, &str); 15] = [
     ("compatible", "compatible"),
     ("delta", "team_delta"),
     ("energy", "team_energy_n"),
@@ -32,6 +32,9 @@ const TEAM_COLUMNS: [(&str, &str); 12] = [
     ("tracking_rms_m", "tracking_rms_m"),
     ("tracking_max_m", "tracking_max_m"),
     ("peak_contact_force_n", "peak_contact_force_n"),
+    ("tracking_rms_rad", "tracking_rms_rad"),
+    ("qp_residual_rms_n", "qp_residual_rms_n"),
+    ("qp_residual_max_n", "qp_residual_max_n"),
 ];
 
 const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];

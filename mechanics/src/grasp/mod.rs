@@ -14,6 +14,7 @@
 //!   distribution (3.22)–(3.24) and the robot law (3.25), corrected where printed wrong;
 //! - [`task`]: the experiments' object trajectories and their twists;
 //! - [`select`]: contact configuration selection, §3.1.6;
+//! - [`optimise`]: task-oriented contact placement (3.16)–(3.19), globally;
 //! - [`nnls`]: non-negative least squares, for the cone test and the force distribution
 //!   (3.22)–(3.24).
 
@@ -22,6 +23,7 @@ pub mod control;
 pub mod indices;
 pub mod metrics;
 pub mod nnls;
+pub mod optimise;
 pub mod select;
 pub mod task;
 

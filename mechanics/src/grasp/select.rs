@@ -164,6 +164,7 @@ mod tests {
             length_m: 1.5,
             duration_s: 30.0,
             heading: Heading::Constant,
+            direction: 0.0,
         };
         let twists = tr.samples(40);
         for form in [MhdForm::Cosine, MhdForm::Angle] {

@@ -4,7 +4,11 @@
 //!
 //! - polynomial: y = Σ cₖ xᵏ over x ∈ [0, L];
 //! - sinusoidal: y = A sin(2π x / λ) over x ∈ [0, L];
+//! - b-spline: y = Σ cᵢ Nᵢ,₃(x / L), a cubic B-spline function of x on a clamped
+//!   uniform knot vector over [0, 1] (so y(0) = c₀, y(L) = cₙ₋₁);
 //!
+//! laid along `direction` (rad) from the object's start heading (so a push may go
+//! along any of the object's axes: the thesis's §3.2 ellipse is pushed broadside),
 //! traversed with a smooth time scaling x = L·(3u² − 2u³), u = t/T (at rest at both
 //! ends, so the required wrenches of (3.4) are those of a push from rest), and the
 //! object's heading either constant (the thesis's "constant orientation") or along the
@@ -22,6 +26,7 @@ pub enum Heading {
 pub enum Path {
     Polynomial { coefficients: Vec<f64> },
     Sinusoidal { amplitude_m: f64, wavelength_m: f64 },
+    Bspline { control: Vec<f64> },
 }
 
 /// An object trajectory relative to its start pose (x along the start heading).
@@ -31,6 +36,58 @@ pub struct Trajectory {
     pub length_m: f64,
     pub duration_s: f64,
     pub heading: Heading,
+    /// The path's x axis relative to the object's start heading, rad.
+    pub direction: f64,
+}
+
+/// A B-spline function of degree `p` with knots `t` and control values `c` at `u`:
+/// its value, first and second derivatives, by de Boor's algorithm on the control
+/// values and on those of its derivatives (a B-spline's derivative is one of degree
+/// p − 1 with control values p (cᵢ₊₁ − cᵢ) / (tᵢ₊ₚ₊₁ − tᵢ₊₁)). Hand-written: the curve
+/// crates evaluate points, not a function's derivatives.
+fn bspline(t: &[f64], c: &[f64], p: usize, u: f64) -> [f64; 3] {
+    fn de_boor(t: &[f64], c: &[f64], p: usize, u: f64) -> f64 {
+        if c.is_empty() {
+            return 0.0;
+        }
+        let n = c.len();
+        // The knot span: t[k] <= u < t[k+1], k in [p, n-1].
+        let k = (p..n).rev().find(|&k| t[k] <= u).unwrap_or(p);
+        let mut d: Vec<f64> = (0..=p).map(|j| c[j + k - p]).collect();
+        for r in 1..=p {
+            for j in (r..=p).rev() {
+                let i = j + k - p;
+                let den = t[i + p + 1 - r] - t[i];
+                let a = if den > 0.0 { (u - t[i]) / den } else { 0.0 };
+                d[j] = (1.0 - a) * d[j - 1] + a * d[j];
+            }
+        }
+        d[p]
+    }
+    let deriv = |c: &[f64], p: usize, off: usize| -> Vec<f64> {
+        (0..c.len().saturating_sub(1))
+            .map(|i| {
+                let den = t[off + i + p + 1] - t[off + i + 1];
+                if den > 0.0 {
+                    p as f64 * (c[i + 1] - c[i]) / den
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    };
+    let d1 = deriv(c, p, 0);
+    let d2 = if p >= 2 { deriv(&d1, p - 1, 1) } else { Vec::new() };
+    [de_boor(t, c, p, u), de_boor(&t[1..t.len() - 1], &d1, p - 1, u), de_boor(&t[2..t.len() - 2], &d2, p.saturating_sub(2), u)]
+}
+
+/// The clamped uniform cubic knot vector over [0, 1] for `n` ≥ 4 control values.
+fn clamped_knots(n: usize) -> Vec<f64> {
+    let segments = n - 3;
+    let mut t = vec![0.0; 4];
+    t.extend((1..segments).map(|i| i as f64 / segments as f64));
+    t.extend([1.0; 4]);
+    t
 }
 
 impl Trajectory {
@@ -54,6 +111,11 @@ impl Trajectory {
                 let w = std::f64::consts::TAU / wavelength_m;
                 (amplitude_m * (w * x).sin(), amplitude_m * w * (w * x).cos(), -amplitude_m * w * w * (w * x).sin())
             }
+            Path::Bspline { control } => {
+                let l = self.length_m;
+                let [y, dy, ddy] = bspline(&clamped_knots(control.len()), control, 3, (x / l).clamp(0.0, 1.0));
+                (y, dy / l, ddy / (l * l))
+            }
         }
     }
 
@@ -73,7 +135,8 @@ impl Trajectory {
             Heading::Constant => 0.0,
             Heading::Tangent => dy.atan() - self.y(0.0).1.atan(),
         };
-        [x, y, th]
+        let (s, c) = self.direction.sin_cos();
+        [c * x - s * y, s * x + c * y, th]
     }
 
     /// The world-frame twist [v_x, v_y, ω] at time `t`, relative to the start frame.
@@ -84,7 +147,8 @@ impl Trajectory {
             Heading::Constant => 0.0,
             Heading::Tangent => ddy * dx / (1.0 + dy * dy),
         };
-        [dx, dy * dx, omega]
+        let (s, c) = self.direction.sin_cos();
+        [c * dx - s * dy * dx, s * dx + c * dy * dx, omega]
     }
 
     /// The pose and world twist at time `t` for an object that starts at `start`
@@ -131,12 +195,21 @@ mod tests {
                 length_m: 0.8,
                 duration_s: 20.0,
                 heading: Heading::Tangent,
+                direction: 0.0,
             },
             Trajectory {
                 path: Path::Sinusoidal { amplitude_m: 0.1, wavelength_m: 0.6 },
                 length_m: 0.9,
                 duration_s: 25.0,
                 heading: Heading::Constant,
+                direction: 0.0,
+            },
+            Trajectory {
+                path: Path::Bspline { control: vec![0.0, 0.1, -0.2, 0.15, 0.3, 0.2] },
+                length_m: 1.0,
+                duration_s: 30.0,
+                heading: Heading::Tangent,
+                direction: 1.2,
             },
         ];
         for tr in &trajectories {
@@ -158,8 +231,36 @@ mod tests {
             length_m: 0.5,
             duration_s: 10.0,
             heading: Heading::Tangent,
+            direction: 0.0,
         };
         assert!((line.path_length() - 0.5).abs() < 1e-9);
         assert!(line.samples(5).iter().all(|v| v[0] > 0.0 && v[1].abs() < 1e-12 && v[2].abs() < 1e-12));
+        // Laid broadside (direction π/2), the same line moves along the object's y.
+        let side = Trajectory { direction: std::f64::consts::FRAC_PI_2, ..line };
+        assert!(side.samples(5).iter().all(|v| v[1] > 0.0 && v[0].abs() < 1e-12));
+        assert!((side.pose(10.0)[1] - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_bspline_interpolates_its_end_values_and_reproduces_a_line() {
+        let tr = |control: Vec<f64>| Trajectory {
+            path: Path::Bspline { control },
+            length_m: 2.0,
+            duration_s: 10.0,
+            heading: Heading::Constant,
+            direction: 0.0,
+        };
+        // Clamped: y(0) = c₀, y(L) = cₙ₋₁.
+        let curve = tr(vec![0.0, 0.3, -0.1, 0.2, 0.5]);
+        assert!(curve.pose(0.0)[1].abs() < 1e-12);
+        assert!((curve.pose(10.0)[1] - 0.5).abs() < 1e-12);
+        // Control values on a line give that line (linear precision): the Greville
+        // abscissae of the clamped cubic with 5 values are 0, 1/6, 1/2, 5/6, 1.
+        let g = [0.0, 1.0 / 6.0, 0.5, 5.0 / 6.0, 1.0];
+        let line = tr(g.iter().map(|u| 0.4 * u).collect());
+        for x in [0.1, 0.7, 1.3, 1.9] {
+            let (y, dy, ddy) = line.y(x);
+            assert!((y - 0.2 * x).abs() < 1e-12 && (dy - 0.2).abs() < 1e-12 && ddy.abs() < 1e-12, "x {x}: {y} {dy} {ddy}");
+        }
     }
 }

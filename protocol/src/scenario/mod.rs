@@ -19,7 +19,7 @@ pub mod team;
 pub use faults::*;
 pub use raw::file_schema;
 pub use schema::*;
-pub use team::{HeadingSpec, TeamSpec, TrajectorySpec};
+pub use team::{ForceGains, HeadingSpec, Procedure, TeamSpec, TrajectorySpec};
 
 use mechanics::geometry as geo;
 use mechanics::P2;

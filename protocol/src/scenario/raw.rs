@@ -153,9 +153,14 @@ pub enum RawTask {
         /// The push starts at this time, s.
         #[serde(default = "default_team_start")]
         start_s: f64,
-        /// Contact lost after this long without a force on the object, s.
+        /// Contact lost after this long off the object, s.
         #[serde(default = "default_team_loss")]
         loss_s: f64,
+        /// "rigid" (§3.1, the default) or "force" (§3.2's controller).
+        #[serde(default)]
+        procedure: super::team::Procedure,
+        #[serde(default)]
+        gains: super::team::ForceGains,
     },
 }
 
@@ -219,7 +224,7 @@ impl RawTask {
                 delta_object_size_m,
                 stall_s,
             },
-            RawTask::Team { object, contacts, trajectory, start_s, loss_s, .. } => {
+            RawTask::Team { object, contacts, trajectory, start_s, loss_s, procedure, gains, .. } => {
                 TaskSpec::Team(super::team::TeamSpec {
                     object,
                     random_contacts: contacts.is_none(),
@@ -227,6 +232,8 @@ impl RawTask {
                     trajectory,
                     start_s,
                     loss_s,
+                    procedure,
+                    gains,
                 })
             }
             RawTask::Push { robot, object, target, tolerance_m, heading_tolerance_rad } => {

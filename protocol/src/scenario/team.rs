@@ -27,6 +27,9 @@ pub enum TrajectorySpec {
         duration_s: f64,
         #[serde(default)]
         heading: HeadingSpec,
+        /// The path's x axis from the object's start heading, rad (0: along its x axis).
+        #[serde(default)]
+        direction_rad: f64,
     },
     /// y = A sin(2π x / λ) over x ∈ [0, length_m].
     Sinusoidal {
@@ -36,6 +39,19 @@ pub enum TrajectorySpec {
         duration_s: f64,
         #[serde(default)]
         heading: HeadingSpec,
+        #[serde(default)]
+        direction_rad: f64,
+    },
+    /// y = Σ cᵢ Nᵢ,₃(x / length_m): a cubic B-spline function of x with the control
+    /// values `control` (at least 4) on a clamped uniform knot vector.
+    Bspline {
+        control: Vec<f64>,
+        length_m: f64,
+        duration_s: f64,
+        #[serde(default)]
+        heading: HeadingSpec,
+        #[serde(default)]
+        direction_rad: f64,
     },
 }
 
@@ -55,44 +71,93 @@ impl TrajectorySpec {
             HeadingSpec::Tangent => Heading::Tangent,
         };
         match self {
-            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, heading } => Trajectory {
+            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, heading, direction_rad } => Trajectory {
                 path: Path::Polynomial { coefficients: coefficients.clone() },
                 length_m: *length_m,
                 duration_s: *duration_s,
                 heading: h(heading),
+                direction: *direction_rad,
             },
-            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, heading } => Trajectory {
-                path: Path::Sinusoidal { amplitude_m: *amplitude_m, wavelength_m: *wavelength_m },
+            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, heading, direction_rad } => {
+                Trajectory {
+                    path: Path::Sinusoidal { amplitude_m: *amplitude_m, wavelength_m: *wavelength_m },
+                    length_m: *length_m,
+                    duration_s: *duration_s,
+                    heading: h(heading),
+                    direction: *direction_rad,
+                }
+            }
+            TrajectorySpec::Bspline { control, length_m, duration_s, heading, direction_rad } => Trajectory {
+                path: Path::Bspline { control: control.clone() },
                 length_m: *length_m,
                 duration_s: *duration_s,
                 heading: h(heading),
+                direction: *direction_rad,
             },
         }
     }
 
     pub fn duration_s(&self) -> f64 {
         match self {
-            TrajectorySpec::Polynomial { duration_s, .. } | TrajectorySpec::Sinusoidal { duration_s, .. } => {
-                *duration_s
-            }
+            TrajectorySpec::Polynomial { duration_s, .. }
+            | TrajectorySpec::Sinusoidal { duration_s, .. }
+            | TrajectorySpec::Bspline { duration_s, .. } => *duration_s,
         }
     }
 
     /// Its numbers, for the loader's bounds.
     pub fn numbers(&self) -> Vec<(&'static str, f64)> {
         match self {
-            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, .. } => {
-                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s)];
+            TrajectorySpec::Polynomial { coefficients, length_m, duration_s, direction_rad, .. } => {
+                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
                 v.extend(coefficients.iter().map(|c| ("coefficients", *c)));
                 v
             }
-            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, .. } => vec![
+            TrajectorySpec::Sinusoidal { amplitude_m, wavelength_m, length_m, duration_s, direction_rad, .. } => vec![
                 ("amplitude_m", *amplitude_m),
                 ("wavelength_m", *wavelength_m),
                 ("length_m", *length_m),
                 ("duration_s", *duration_s),
+                ("direction_rad", *direction_rad),
             ],
+            TrajectorySpec::Bspline { control, length_m, duration_s, direction_rad, .. } => {
+                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
+                v.extend(control.iter().map(|c| ("control", *c)));
+                v
+            }
         }
+    }
+}
+
+/// How the robots push (`procedure`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Procedure {
+    /// §3.1: each robot follows its contact's path as if rigidly attached to the
+    /// object, open loop with respect to the object.
+    #[default]
+    Rigid,
+    /// §3.2.2: the object's pose error (PD) and the floor's friction (feed-forward) give
+    /// the object wrench (3.20)–(3.21), distributed over the contacts inside their
+    /// friction cones (3.22)–(3.24); each robot moves by (3.25).
+    Force,
+}
+
+/// The gains of the force procedure (the thesis gives none): K_P and K_D of (3.20)
+/// (diagonal: x, y in N/m and N s/m, θ in N m/rad and N m s/rad), K_PR (1/s) and K_VR
+/// (m/s per N) of (3.25).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceGains {
+    pub kp: [f64; 3],
+    pub kd: [f64; 3],
+    pub kp_robot: f64,
+    pub kv_robot: f64,
+}
+
+impl Default for ForceGains {
+    fn default() -> Self {
+        Self { kp: [20.0, 20.0, 2.0], kd: [4.0, 4.0, 0.4], kp_robot: 5.0, kv_robot: 0.05 }
     }
 }
 
@@ -109,9 +174,13 @@ pub struct TeamSpec {
     pub trajectory: TrajectorySpec,
     /// The push starts at this time (the robots are placed at their contacts), s.
     pub start_s: f64,
-    /// A robot has lost its contact when it has applied no force on the object for this
-    /// long during the push, s.
+    /// A robot has lost its contact when it has been off the object for this long
+    /// during the push, s.
     pub loss_s: f64,
+    #[serde(default)]
+    pub procedure: Procedure,
+    #[serde(default)]
+    pub gains: ForceGains,
 }
 
 /// The object's ellipsoidal limit surface (3.4)/(3.21): its floor friction, mass and
@@ -126,6 +195,65 @@ pub fn limit_surface(o: &ObjectSpec) -> mechanics::grasp::LimitSurface {
 /// The robot–object friction: the plant combines the two materials' by their minimum.
 pub fn contact_mu(o: &ObjectSpec, model: &RobotModel) -> f64 {
     o.contact_friction.min(model.contact_friction)
+}
+
+/// What the force procedure needs of the object and the team.
+pub struct ForceTask<'a> {
+    pub contacts: &'a [crate::TeamContact],
+    pub start: [f64; 3],
+    pub trajectory: &'a TrajectorySpec,
+    pub start_s: f64,
+    pub gains: ForceGains,
+    pub limit_surface: mechanics::grasp::LimitSurface,
+    pub contact_mu: f64,
+    pub radius: f64,
+}
+
+/// The object wrench the force procedure asks for at time `t` and what the contacts
+/// give of it: (3.20) with the pose and velocity errors rotated into the body frame (the
+/// comparison in (3.22) is with a body wrench), plus the feed-forward (3.21) at the
+/// desired body twist; then (3.22)–(3.24) over every contact. Returns each contact's
+/// force (object frame, in `task.contacts`' order) and the QP's residual ‖F_o,d − G F_c‖
+/// (N). The agents and the coordinator call it on the same frame: deterministic, so all
+/// agree without a message.
+pub fn force_distribution(object: &crate::ObjectState, task: &ForceTask, t: f64) -> (Vec<P2>, f64) {
+    let (xd, vd) = task.trajectory.trajectory().world(task.start, t - task.start_s);
+    let o = object.pose;
+    let (s, c) = o.theta.sin_cos();
+    let e = [xd[0] - o.x, xd[1] - o.y, mechanics::kinematics::wrap_angle(xd[2] - o.theta)];
+    let ev = [vd[0] - object.twist.vx, vd[1] - object.twist.vy, vd[2] - object.twist.omega];
+    let body = |v: [f64; 3]| [c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]];
+    let (eb, evb, vdb) = (body(e), body(ev), body(vd));
+    let ff = task.limit_surface.feedforward(vdb, 1e-4); // (3.21)
+    let g = &task.gains;
+    let wrench: [f64; 3] = std::array::from_fn(|i| g.kp[i] * eb[i] + g.kd[i] * evb[i] + ff[i]); // (3.20)
+    let contacts: Vec<Contact> = task.contacts.iter().map(|k| Contact { p: k.point, n: k.normal }).collect();
+    mechanics::grasp::control::distribute(&contacts, task.contact_mu, wrench, 1e-4) // (3.22)–(3.24)
+}
+
+impl<'a> ForceTask<'a> {
+    /// The force procedure's view of a team task on object `object` of `sc`.
+    pub fn of(
+        sc: &super::Scenario,
+        object: u32,
+        start: [f64; 3],
+        trajectory: &'a TrajectorySpec,
+        start_s: f64,
+        contacts: &'a [crate::TeamContact],
+        gains: ForceGains,
+    ) -> Option<Self> {
+        let o = sc.objects.get(object as usize)?;
+        Some(ForceTask {
+            contacts,
+            start,
+            trajectory,
+            start_s,
+            gains,
+            limit_surface: limit_surface(o),
+            contact_mu: contact_mu(o, &sc.robot_model),
+            radius: sc.robot_model.body_radius,
+        })
+    }
 }
 
 /// The contact on `shape` at polar angle `theta` (object frame): analytic on ellipses

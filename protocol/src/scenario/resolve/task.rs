@@ -82,14 +82,28 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
         TaskSpec::Push { .. } => {} // checked below
         TaskSpec::Team(t) => {
             non_negative(cx, &tsp, "task.start_s", t.start_s)?;
+            let g = &t.gains;
+            for (i, v) in g.kp.iter().chain(&g.kd).chain([&g.kp_robot, &g.kv_robot]).enumerate() {
+                non_negative(cx, &tsp, &format!("task.gains[{i}]"), *v)?;
+            }
             positive(cx, &tsp, "task.loss_s", t.loss_s)?;
             for (f, v) in t.trajectory.numbers() {
                 let field = format!("task.trajectory.{f}");
                 match f {
-                    "coefficients" | "amplitude_m" => {
+                    "coefficients" | "amplitude_m" | "control" => {
                         super::within(cx, &tsp, &field, v, -MAX_MAGNITUDE, MAX_MAGNITUDE)?
                     }
+                    "direction_rad" => super::within(cx, &tsp, &field, v, -std::f64::consts::TAU, std::f64::consts::TAU)?,
                     _ => positive(cx, &tsp, &field, v)?,
+                }
+            }
+            if let super::super::TrajectorySpec::Bspline { control, .. } = &t.trajectory {
+                if control.len() < 4 {
+                    return cx.err(
+                        Some(tsp),
+                        "task.trajectory.control",
+                        format!("a cubic b-spline needs at least 4 control values, not {}", control.len()),
+                    );
                 }
             }
             let end = t.start_s + t.trajectory.duration_s();
