@@ -265,3 +265,43 @@ pub fn force_qp_us(contacts: usize, steps: usize) -> (f64, f64) {
     std::hint::black_box(sink);
     mechanics::stats::median_p99(&mut times)
 }
+
+/// The contact placement (3.16)–(3.19) of `mechanics::grasp::optimise` for `robots`
+/// robots on the thesis's ellipse, broadside along the b-spline of
+/// `scenarios/thesis/ch3-bspline-3-guess.toml` (40 samples, a 10° grid, 20 refined):
+/// the median and the largest of `runs` solve times, s, and the placements evaluated.
+pub fn placement_s(robots: usize, runs: usize) -> (f64, f64, usize) {
+    use mechanics::grasp::optimise::Placement;
+    use mechanics::grasp::task::{Heading, Path, Trajectory};
+    use mechanics::grasp::{Contact, LimitSurface};
+    let tr = Trajectory {
+        path: Path::Bspline { control: vec![0.0, 0.05, 0.2, 0.25, 0.15] },
+        length_m: 1.2,
+        duration_s: 40.0,
+        heading: Heading::Constant,
+        direction: std::f64::consts::FRAC_PI_2,
+    };
+    let twists = tr.samples(40);
+    let at = |a: f64| Some(Contact::on_ellipse(0.5, 0.2, a));
+    let p = Placement {
+        contact_at: &at,
+        robots,
+        robot_radius: 0.05,
+        clearance_m: 0.005,
+        min_gap_rad: 0.0,
+        contact_mu: 0.2,
+        limit_surface: LimitSurface::new(0.6, 0.3, 0.3 * (0.25 + 0.04) / 4.0, 9.81),
+        twists: &twists,
+        effort_weight: 0.01,
+        max_force_n: 1.1,
+    };
+    let mut times = Vec::with_capacity(runs);
+    let mut evaluated = 0;
+    for _ in 0..runs {
+        let t0 = std::time::Instant::now();
+        evaluated = std::hint::black_box(p.optimise(36, 20)).map_or(0, |o| o.evaluated);
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    let max = times.iter().copied().fold(0.0, f64::max);
+    (mechanics::stats::median(&mut times), max, evaluated)
+}

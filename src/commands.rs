@@ -212,7 +212,9 @@ pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clear
     if !(4..=720).contains(&grid) || !(1..=1000).contains(&polish) {
         return fail(format!("--grid {grid} must be in 4..=720 and --polish {polish} in 1..=1000"));
     }
-    if !(effort.is_finite() && effort > 0.0 && effort <= 1e3) || !(clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m)) {
+    let effort_ok = effort.is_finite() && effort > 0.0 && effort <= 1e3;
+    let clearance_ok = clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m);
+    if !(effort_ok && clearance_ok) {
         return fail(format!("--effort {effort} must be in (0, 1000] and --clearance-m {clearance_m} in [0, 1]"));
     }
     let o = &sc.objects[t.object as usize];
@@ -228,6 +230,8 @@ pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clear
         limit_surface: team::limit_surface(o),
         twists: &twists,
         effort_weight: effort,
+        // The wheels' grip: μ_wheel m g, less 10 % for the robot's own acceleration.
+        max_force_n: 0.9 * sc.robot_model.wheel_friction * sc.robot_model.mass * 9.81,
     };
     let describe = |name: &str, c: &Placed| {
         println!(

@@ -196,7 +196,8 @@ enum Cmd {
     BenchCoverage,
     /// Only the LTV MPC step benchmark.
     BenchMpc,
-    /// Only the team-pushing force distribution (thesis (3.22), NNLS) per tick.
+    /// Only the team-pushing benchmarks: the force distribution (thesis (3.22), NNLS) per
+    /// tick, and the contact placement (3.16)-(3.19).
     BenchForceQp,
     /// The line-tracking check of thesis §2.4.7: in contact with the box, track a line
     /// that starts beside the robot, with and without the pushing constraint.
@@ -521,6 +522,10 @@ fn main() -> ExitCode {
             for n in [2usize, 3, 5] {
                 let (med, p99) = pushswarm::bench::force_qp_us(n, 20_000);
                 println!("force distribution (3.22), {n} contacts: median {med:.2} µs, p99 {p99:.2} µs");
+            }
+            for n in [2usize, 3] {
+                let (med, max, evaluated) = pushswarm::bench::placement_s(n, 5);
+                println!("contact placement (3.16)-(3.19), {n} robots: median {med:.3} s, max {max:.3} s of 5 ({evaluated} grid placements, 20 refined)");
             }
             ExitCode::SUCCESS
         }

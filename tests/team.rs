@@ -97,10 +97,41 @@ fn misshapen_team_tasks_are_refused_with_their_field() {
         assert_eq!(e.field, field, "{e}");
         assert!(e.line.is_some(), "{e}");
     };
+    let spline = std::fs::read_to_string(scenario("thesis/ch3-bspline-3-guess.toml")).unwrap();
+    for (from, to, field) in [
+        ("control = [0.0, 0.05, 0.2, 0.25, 0.15]", "control = [0.0, 0.05, 0.2]", "task.trajectory.control"),
+        ("direction_rad = 1.5708", "direction_rad = 9.0", "task.trajectory.direction_rad"),
+        ("\nprocedure = \"force\"", "\nprocedure = \"force\"\ngains = { kp_robot = -1.0 }", "task.gains.kp_robot"),
+    ] {
+        let s = spline.replace(from, to);
+        assert_ne!(s, spline, "{from}");
+        let e = parse("bad.toml", &s).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
     bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.2]", "task.contacts");
     bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.05, 3.1]", "task.contacts");
     bad("robots = 3", "robots = 12", "task.robots");
     bad("duration_s = 30.0", "duration_s = 300.0", "task.trajectory.duration_s");
     bad("length_m = 0.8", "length_m = -1.0", "task.trajectory.length_m");
     bad("[task]", "[[robots]]\npose = [0.5, 0.5]\n\n[task]", "robots");
+}
+
+/// Thesis §3.2 in the plant: on the three-robot b-spline task, the §3.2 force controller
+/// from the optimised contacts (`pushswarm team-optimise` on the guess file) tracks the
+/// object far better than from the thesis's initial guess [7π/4, 3π/2, 5π/4], and the
+/// force QP meets the wrench it is asked for (its residual is what the guess cannot give).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn optimised_contacts_track_the_bspline_better_than_the_thesis_guess() {
+    let tmp = tempfile::tempdir().unwrap();
+    let guess = run_in(&scenario("thesis/ch3-bspline-3-guess.toml"), &tmp.path().join("g"), Layout::Harness).await;
+    let opt = run_in(&scenario("thesis/ch3-bspline-3-opt.toml"), &tmp.path().join("o"), Layout::Harness).await;
+    for o in [&guess, &opt] {
+        assert!(o.summary.success, "{:?}", o.summary.reason);
+        assert!(m(o, "force_qp_median_us") > 0.0 && m(o, "force_qp_p99_us") >= m(o, "force_qp_median_us"));
+    }
+    let (g, p) = (m(&guess, "tracking_rms_m"), m(&opt, "tracking_rms_m"));
+    assert!(p < 0.5 * g, "RMS position error: optimised {p:.4} m, guess {g:.4} m");
+    assert!(p < 0.03, "optimised RMS {p:.4} m");
+    let (gr, pr) = (m(&guess, "qp_residual_rms_n"), m(&opt, "qp_residual_rms_n"));
+    assert!(pr < 0.2 * gr && pr < 0.1, "QP residual: optimised {pr:.3} N, guess {gr:.3} N");
 }

@@ -130,8 +130,7 @@ impl Coordinator {
             let asked: Option<Vec<P2>> = (t.procedure == Procedure::Force).then(|| {
                 let TaskKind::Team { contacts, .. } = &self.current else { return Vec::new() };
                 let start = self.sc.objects[t.object as usize].pose;
-                let Some(task) =
-                    ForceTask::of(&self.sc, t.object, start, &t.trajectory, t.start_s, contacts, t.gains)
+                let Some(task) = ForceTask::of(&self.sc, t.object, start, &t.trajectory, t.start_s, contacts, t.gains)
                 else {
                     return Vec::new();
                 };

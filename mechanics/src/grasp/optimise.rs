@@ -26,6 +26,9 @@ use super::control::spacing_slack;
 use super::{nnls, Contact, LimitSurface, Wrench};
 use std::f64::consts::TAU;
 
+/// The weight of a force above `max_force_n` against the wrench residual (see there).
+pub const OVERLOAD_WEIGHT: f64 = 10.0;
+
 /// The placement problem for one task.
 pub struct Placement<'a> {
     /// The contact at a polar angle (object frame), `None` where there is none.
@@ -43,6 +46,12 @@ pub struct Placement<'a> {
     pub twists: &'a [[f64; 3]],
     /// ρ: the effort's weight against the residual (N² per unit Λ²).
     pub effort_weight: f64,
+    /// The most one robot can push with (its wheels' grip on the floor), N: every
+    /// newton a sample asks of a robot above it costs as [`OVERLOAD_WEIGHT`] newtons of
+    /// residual (the thesis's robots are single integrators with no such limit; an
+    /// e-puck's wheels slip at about 1.2 N, and a placement that needs more is one the
+    /// plant cannot execute).
+    pub max_force_n: f64,
 }
 
 /// One placement's cost and what it is made of.
@@ -87,7 +96,8 @@ impl Placement<'_> {
         Some(contacts)
     }
 
-    /// (3.16) at Θ, the inner NNLS solved at every sample; `None` if Θ is not admissible.
+    /// (3.16) at Θ, the inner NNLS solved at every sample, plus the overload penalty;
+    /// `None` if Θ is not admissible (spacing, clearance).
     pub fn evaluate(&self, angles: &[f64]) -> Option<Placed> {
         let contacts = self.admissible(angles)?;
         let g = self.limit_surface.gamma;
@@ -102,10 +112,13 @@ impl Placement<'_> {
             let effort: f64 = s.lambda.iter().map(|l| l * l).sum();
             cost += 0.5 * s.residual * s.residual + 0.5 * self.effort_weight * effort;
             res2 += s.residual * s.residual;
-            for i in 0..contacts.len() {
-                let (a, b) = (s.lambda[2 * i], s.lambda[2 * i + 1]);
-                let f = [a * edges[i][0][0] + b * edges[i][1][0], a * edges[i][0][1] + b * edges[i][1][1]];
-                peak = peak.max(f[0].hypot(f[1]));
+            for (e, l) in edges.iter().zip(s.lambda.chunks_exact(2)) {
+                let (a, b) = (l[0], l[1]);
+                let f = [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]];
+                let f = f[0].hypot(f[1]);
+                peak = peak.max(f);
+                let over = (f - self.max_force_n).max(0.0);
+                cost += 0.5 * OVERLOAD_WEIGHT * over * over;
             }
         }
         let n = self.twists.len().max(1) as f64;
@@ -130,7 +143,8 @@ impl Placement<'_> {
         self.each_decreasing(&grid, 0, steps, &mut angles, &mut found);
         let evaluated = found.len();
         found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        let best = found.into_iter().take(polish.max(1)).map(|p| self.refine(p)).min_by(|a, b| a.cost.total_cmp(&b.cost))?;
+        let best =
+            found.into_iter().take(polish.max(1)).map(|p| self.refine(p)).min_by(|a, b| a.cost.total_cmp(&b.cost))?;
         Some(Optimum { best, evaluated })
     }
 
@@ -198,6 +212,7 @@ mod tests {
             limit_surface: LimitSurface::new(0.6, 0.3, 0.0072, 9.81),
             twists,
             effort_weight: 0.01,
+            max_force_n: f64::INFINITY,
         }
     }
 
@@ -263,5 +278,10 @@ mod tests {
         // Not decreasing.
         assert!(p.evaluate(&[PI, PI + 1.0]).is_none());
         assert!(p.evaluate(&[PI + 0.6, PI - 0.6]).is_some());
+        // A robot that can push only half of what the placement needs.
+        let weak = Placement { max_force_n: 0.4, ..placement(&twists, 2) };
+        let (a, b) = (weak.evaluate(&[PI + 0.6, PI - 0.6]).unwrap(), p.evaluate(&[PI + 0.6, PI - 0.6]).unwrap());
+        let over = a.peak_force_n - 0.4;
+        assert!((a.cost - b.cost - 0.5 * OVERLOAD_WEIGHT * over * over).abs() < 1e-9, "{} vs {}", a.cost, b.cost);
     }
 }

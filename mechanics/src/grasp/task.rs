@@ -78,7 +78,11 @@ fn bspline(t: &[f64], c: &[f64], p: usize, u: f64) -> [f64; 3] {
     };
     let d1 = deriv(c, p, 0);
     let d2 = if p >= 2 { deriv(&d1, p - 1, 1) } else { Vec::new() };
-    [de_boor(t, c, p, u), de_boor(&t[1..t.len() - 1], &d1, p - 1, u), de_boor(&t[2..t.len() - 2], &d2, p.saturating_sub(2), u)]
+    [
+        de_boor(t, c, p, u),
+        de_boor(&t[1..t.len() - 1], &d1, p - 1, u),
+        de_boor(&t[2..t.len() - 2], &d2, p.saturating_sub(2), u),
+    ]
 }
 
 /// The clamped uniform cubic knot vector over [0, 1] for `n` ≥ 4 control values.
@@ -260,7 +264,10 @@ mod tests {
         let line = tr(g.iter().map(|u| 0.4 * u).collect());
         for x in [0.1, 0.7, 1.3, 1.9] {
             let (y, dy, ddy) = line.y(x);
-            assert!((y - 0.2 * x).abs() < 1e-12 && (dy - 0.2).abs() < 1e-12 && ddy.abs() < 1e-12, "x {x}: {y} {dy} {ddy}");
+            assert!(
+                (y - 0.2 * x).abs() < 1e-12 && (dy - 0.2).abs() < 1e-12 && ddy.abs() < 1e-12,
+                "x {x}: {y} {dy} {ddy}"
+            );
         }
     }
 }

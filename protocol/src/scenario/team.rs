@@ -109,7 +109,8 @@ impl TrajectorySpec {
     pub fn numbers(&self) -> Vec<(&'static str, f64)> {
         match self {
             TrajectorySpec::Polynomial { coefficients, length_m, duration_s, direction_rad, .. } => {
-                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
+                let mut v =
+                    vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
                 v.extend(coefficients.iter().map(|c| ("coefficients", *c)));
                 v
             }
@@ -121,7 +122,8 @@ impl TrajectorySpec {
                 ("direction_rad", *direction_rad),
             ],
             TrajectorySpec::Bspline { control, length_m, duration_s, direction_rad, .. } => {
-                let mut v = vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
+                let mut v =
+                    vec![("length_m", *length_m), ("duration_s", *duration_s), ("direction_rad", *direction_rad)];
                 v.extend(control.iter().map(|c| ("control", *c)));
                 v
             }
@@ -228,7 +230,8 @@ pub fn force_distribution(object: &crate::ObjectState, task: &ForceTask, t: f64)
     let g = &task.gains;
     let wrench: [f64; 3] = std::array::from_fn(|i| g.kp[i] * eb[i] + g.kd[i] * evb[i] + ff[i]); // (3.20)
     let contacts: Vec<Contact> = task.contacts.iter().map(|k| Contact { p: k.point, n: k.normal }).collect();
-    mechanics::grasp::control::distribute(&contacts, task.contact_mu, wrench, 1e-4) // (3.22)–(3.24)
+    mechanics::grasp::control::distribute(&contacts, task.contact_mu, wrench, 1e-4)
+    // (3.22)–(3.24)
 }
 
 impl<'a> ForceTask<'a> {

@@ -83,8 +83,9 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
         TaskSpec::Team(t) => {
             non_negative(cx, &tsp, "task.start_s", t.start_s)?;
             let g = &t.gains;
-            for (i, v) in g.kp.iter().chain(&g.kd).chain([&g.kp_robot, &g.kv_robot]).enumerate() {
-                non_negative(cx, &tsp, &format!("task.gains[{i}]"), *v)?;
+            let named = g.kp.iter().map(|v| ("kp", v)).chain(g.kd.iter().map(|v| ("kd", v)));
+            for (name, v) in named.chain([("kp_robot", &g.kp_robot), ("kv_robot", &g.kv_robot)]) {
+                super::within(cx, &tsp, &format!("task.gains.{name}"), *v, 0.0, MAX_MAGNITUDE)?;
             }
             positive(cx, &tsp, "task.loss_s", t.loss_s)?;
             for (f, v) in t.trajectory.numbers() {
@@ -93,7 +94,9 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
                     "coefficients" | "amplitude_m" | "control" => {
                         super::within(cx, &tsp, &field, v, -MAX_MAGNITUDE, MAX_MAGNITUDE)?
                     }
-                    "direction_rad" => super::within(cx, &tsp, &field, v, -std::f64::consts::TAU, std::f64::consts::TAU)?,
+                    "direction_rad" => {
+                        super::within(cx, &tsp, &field, v, -std::f64::consts::TAU, std::f64::consts::TAU)?
+                    }
                     _ => positive(cx, &tsp, &field, v)?,
                 }
             }
