@@ -103,14 +103,58 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
         )))?;
     }
     // Planned object paths (thesis Fig. 2.27–2.30: the reference in orange),
-    // over the object's actual path.
+    // over the object's actual path; a team task's reference is its trajectory.
     let orange = RGBColor(255, 140, 0);
+    if let protocol::scenario::TaskSpec::Team(t) = &sc.task {
+        if let Some(o) = sc.objects.get(t.object as usize) {
+            let tr = t.trajectory.trajectory();
+            let n = 200;
+            let pts: Vec<(f64, f64)> = (0..=n)
+                .map(|k| {
+                    let (x, _) = tr.world(o.pose, tr.duration_s * f64::from(k) / f64::from(n));
+                    (x[0], x[1])
+                })
+                .collect();
+            chart.draw_series(std::iter::once(PathElement::new(pts, orange.stroke_width(2))))?;
+        }
+    }
     for r in &tr.references {
         chart.draw_series(std::iter::once(PathElement::new(
             r.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>(),
             orange.stroke_width(2),
         )))?;
     }
+    root.present()?;
+    Ok(())
+}
+
+/// Contact forces over time (thesis Figs. 3.13–3.17, bottom): each robot's force on the
+/// object, N, from the plant's contact forces in the frames.
+pub fn forces_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), Error> {
+    let series = thin(&tr.contact_forces.iter().map(|(t, _)| *t).enumerate().collect::<Vec<_>>());
+    let t_end = tr.contact_forces.last().map_or(1.0, |(t, _)| t.max(1e-3));
+    let f_max = tr.contact_forces.iter().flat_map(|(_, f)| f.iter().copied()).fold(0.1, f64::max) * 1.1;
+    let root = SVGBackend::new(path, (900, 400)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{} (seed {}): contact forces", sc.name, sc.seed), ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..f_max)?;
+    chart.configure_mesh().x_desc("t [s]").y_desc("|f| [N]").draw()?;
+    for i in 0..sc.robots.len() {
+        let c = Palette99::pick(i).to_rgba();
+        let pts: Vec<(f64, f64)> = series
+            .iter()
+            .filter_map(|(k, t)| tr.contact_forces[*k].1.get(i).map(|f| (*t, *f)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(pts, c.stroke_width(2))))?
+            .label(format!("robot {i}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], c.stroke_width(2)));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     root.present()?;
     Ok(())
 }

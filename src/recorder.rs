@@ -25,6 +25,9 @@ pub struct Trajectories {
     pub objects: Vec<Vec<[f64; 3]>>,
     /// Planned object paths announced by pushing behaviours, in order (re-plans too).
     pub references: Vec<Vec<P2>>,
+    /// Frames that carry contact forces: the frame's time and, per robot, the magnitude
+    /// of its force on any object, N (team runs: what `forces.svg` plots).
+    pub contact_forces: Vec<(f64, Vec<f64>)>,
 }
 
 /// The kinds of message on the bus, by key.
@@ -153,6 +156,7 @@ impl Recorder {
                 robots: vec![Vec::new(); scenario.robots.len()],
                 objects: vec![Vec::new(); scenario.objects.len()],
                 references: Vec::new(),
+                contact_forces: Vec::new(),
             },
             summary: None,
             stats: None,
@@ -300,6 +304,15 @@ impl Recorder {
                     if let Some(tr) = self.trajectories.objects.get_mut(o.id as usize) {
                         tr.push([o.pose.x, o.pose.y, o.pose.theta]);
                     }
+                }
+                if matches!(self.scenario.task, protocol::scenario::TaskSpec::Team(_)) {
+                    let mut per_robot = vec![0.0; self.scenario.robots.len()];
+                    for c in &f.contacts {
+                        if let Some(v) = per_robot.get_mut(c.robot as usize) {
+                            *v += c.force[0].hypot(c.force[1]);
+                        }
+                    }
+                    self.trajectories.contact_forces.push((f.time_s, per_robot));
                 }
                 let s = scene::bodies(&self.scenario, &self.outlines, &f);
                 self.scene_out(t, &s)?;

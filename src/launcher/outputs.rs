@@ -1,6 +1,6 @@
 //! A run's outputs, whatever carried it: `run.mcap` closed, `summary.json` completed with
-//! the launcher's figures and the plant's true final poses, `trajectories.svg`, and the
-//! console's closing table.
+//! the launcher's figures and the plant's true final poses, `trajectories.svg` (and
+//! `forces.svg` for a team run), and the console's closing table.
 
 use super::{other, LaunchError, Ran, RunOutcome};
 use protocol::{RunSummary, Scenario, SimStats};
@@ -37,6 +37,9 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     let json = serde_json::to_string_pretty(&summary).map_err(other("summary"))?;
     std::fs::write(out.join("summary.json"), json).map_err(other("cannot write summary.json"))?;
     crate::plot::trajectories_svg(&out.join("trajectories.svg"), sc, &trajectories).map_err(other("plot"))?;
+    if !trajectories.contact_forces.is_empty() {
+        crate::plot::forces_svg(&out.join("forces.svg"), sc, &trajectories).map_err(other("plot"))?;
+    }
     Ok(RunOutcome { summary, out_dir: out.to_path_buf(), stats })
 }
 
