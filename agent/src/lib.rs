@@ -228,7 +228,7 @@ impl Agent {
                             *start_s,
                             r,
                             frame.time_s,
-                            (g.gain, g.lookahead_m),
+                            (g.gain, r),
                             &self.drive,
                         );
                         (w, Behaviour::Team, st, Some(err))

@@ -4,7 +4,11 @@
 //! own references relative to the object's path). The robot's reference is its centre's
 //! place at its contact, carried along the object's desired motion; it tracks it through
 //! the single-integrator → unicycle feedback linearization about the point b ahead
-//! (thesis §3.2.2), with the reference's velocity fed forward.
+//! (thesis §3.2.2), with the reference's velocity fed forward. The agent takes b = the
+//! bumper's radius: the point it tracks is its contact itself (the thesis's agents were
+//! spheres moving their centres; with b at the bumper's front, a diff-drive robot's
+//! contact follows the object's turning as theirs did; measured on the §3.1 campaign,
+//! where b = 2 cm lost more contacts on the turning trajectories).
 
 use mechanics::grasp::control;
 use mechanics::kinematics::{feedback_linearize, DiffDrive};
