@@ -294,6 +294,7 @@ pub fn placement_s(robots: usize, runs: usize) -> (f64, f64, usize) {
         twists: &twists,
         effort_weight: 0.01,
         max_force_n: 1.1,
+        slip_rad: 0.0,
     };
     let mut times = Vec::with_capacity(runs);
     let mut evaluated = 0;

@@ -199,7 +199,14 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
 /// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
 /// a team scenario's object, task and number of robots, by the global search of
 /// `mechanics::grasp::optimise`; prints the optimum beside the scenario's own contacts.
-pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clearance_m: f64) -> ExitCode {
+pub fn team_optimise(
+    path: &Path,
+    grid: usize,
+    polish: usize,
+    effort: f64,
+    clearance_m: f64,
+    slip_rad: f64,
+) -> ExitCode {
     use mechanics::grasp::optimise::{Placed, Placement};
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
@@ -214,8 +221,11 @@ pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clear
     }
     let effort_ok = effort.is_finite() && effort > 0.0 && effort <= 1e3;
     let clearance_ok = clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m);
-    if !(effort_ok && clearance_ok) {
-        return fail(format!("--effort {effort} must be in (0, 1000] and --clearance-m {clearance_m} in [0, 1]"));
+    let slip_ok = slip_rad.is_finite() && (0.0..=1.0).contains(&slip_rad);
+    if !(effort_ok && clearance_ok && slip_ok) {
+        return fail(format!(
+            "--effort {effort} must be in (0, 1000], --clearance-m {clearance_m} in [0, 1] and --slip-rad {slip_rad} in [0, 1]"
+        ));
     }
     let o = &sc.objects[t.object as usize];
     let twists = t.trajectory.trajectory().samples(40);
@@ -232,6 +242,7 @@ pub fn team_optimise(path: &Path, grid: usize, polish: usize, effort: f64, clear
         effort_weight: effort,
         // The wheels' grip: μ_wheel m g, less 10 % for the robot's own acceleration.
         max_force_n: 0.9 * sc.robot_model.wheel_friction * sc.robot_model.mass * 9.81,
+        slip_rad,
     };
     let describe = |name: &str, c: &Placed| {
         println!(

@@ -255,6 +255,10 @@ enum Cmd {
         /// The robots' centres at least 2 r + this apart, m.
         #[arg(long, default_value_t = 0.005)]
         clearance_m: f64,
+        /// The cost is averaged over each contact slid by ± this along the boundary, rad
+        /// (robustness to the contacts' sliding; 0, the default, turns it off).
+        #[arg(long, default_value_t = 0.0)]
+        slip_rad: f64,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
@@ -541,8 +545,8 @@ fn main() -> ExitCode {
         }
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
-        Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m } => {
-            commands::team_optimise(&scenario, grid, polish, effort, clearance_m)
+        Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m, slip_rad } => {
+            commands::team_optimise(&scenario, grid, polish, effort, clearance_m, slip_rad)
         }
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {

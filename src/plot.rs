@@ -145,10 +145,8 @@ pub fn forces_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), E
     chart.configure_mesh().x_desc("t [s]").y_desc("|f| [N]").draw()?;
     for i in 0..sc.robots.len() {
         let c = Palette99::pick(i).to_rgba();
-        let pts: Vec<(f64, f64)> = series
-            .iter()
-            .filter_map(|(k, t)| tr.contact_forces[*k].1.get(i).map(|f| (*t, *f)))
-            .collect();
+        let pts: Vec<(f64, f64)> =
+            series.iter().filter_map(|(k, t)| tr.contact_forces[*k].1.get(i).map(|f| (*t, *f))).collect();
         chart
             .draw_series(std::iter::once(PathElement::new(pts, c.stroke_width(2))))?
             .label(format!("robot {i}"))
