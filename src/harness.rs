@@ -138,9 +138,13 @@ impl Harness {
         self.sim.on_alive("coordinator", "0", true);
         let k = self.keys.clone();
         let (task_key, density_key, tick_key, frame_key) = (k.task(), k.density(), k.tick(), k.frame());
-        let bytes = encode(&self.coordinator.initial_task());
+        let task = self.coordinator.initial_task();
+        let bytes = encode(&task);
         sink(&task_key, &bytes)?;
         self.tasks(&task_key, &bytes);
+        for a in task.assignments() {
+            sink(&k.assign(a.robot), &encode(&a))?;
+        }
         if let Some(d) = self.coordinator.initial_density() {
             let bytes = encode(&d);
             sink(&density_key, &bytes)?;
@@ -170,6 +174,9 @@ impl Harness {
                     let bytes = encode(t);
                     sink(&task_key, &bytes)?;
                     self.tasks(&task_key, &bytes);
+                    for a in t.assignments() {
+                        sink(&k.assign(a.robot), &encode(&a))?;
+                    }
                 }
                 if let Some(d) = step.density {
                     let bytes = encode(&d);

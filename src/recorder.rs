@@ -42,6 +42,7 @@ enum Kind {
     SimStats,
     Cmd,
     Status,
+    Assign,
     Other,
 }
 
@@ -57,6 +58,7 @@ fn kind_of(root: &str, key: &str) -> Kind {
         "sim_stats" => Kind::SimStats,
         r if r.starts_with("robot/") && r.ends_with("/cmd") => Kind::Cmd,
         r if r.starts_with("robot/") && r.ends_with("/status") => Kind::Status,
+        r if r.starts_with("assign/") => Kind::Assign,
         _ => Kind::Other,
     }
 }
@@ -73,6 +75,7 @@ fn schema(kind: Kind) -> Option<(String, Vec<u8>)> {
         Kind::SimStats => "SimStats",
         Kind::Cmd => "WheelCommand",
         Kind::Status => "AgentStatus",
+        Kind::Assign => "Assignment",
         Kind::Other => return None,
     };
     let s = protocol::schemas::message(short)?;
@@ -255,6 +258,7 @@ impl Recorder {
             Kind::Task => Decoded::Task(r.decode(key, payload)?),
             Kind::Density => Decoded::Density(r.decode(key, payload)?),
             Kind::Status => Decoded::Status(r.decode(key, payload)?),
+            Kind::Assign => Decoded::Stamped(r.decode::<protocol::Assignment>(key, payload)?.time_s),
             Kind::Summary => {
                 let s: RunSummary = r.decode(key, payload)?;
                 if self.summary.is_some() || self.root.strip_prefix("pushswarm/") != Some(s.run.as_str()) {

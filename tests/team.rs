@@ -135,3 +135,27 @@ async fn optimised_contacts_track_the_bspline_better_than_the_thesis_guess() {
     let (gr, pr) = (m(&guess, "qp_residual_rms_n"), m(&opt, "qp_residual_rms_n"));
     assert!(pr < 0.2 * gr && pr < 0.1, "QP residual: optimised {pr:.3} N, guess {gr:.3} N");
 }
+
+/// The coordinator publishes each robot's assignment on `assign/<id>` with the team task,
+/// over real Zenoh sessions: the recording holds one per robot, each the task's contact
+/// for that robot.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_robot_gets_its_assignment_on_its_own_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_in(&scenario("thesis/ch3-plywood-2-opt.toml"), tmp.path(), Layout::InProcess).await;
+    assert!(o.summary.success, "{:?}", o.summary.reason);
+    let task = topic(&o, "/task")
+        .iter()
+        .find_map(|b| protocol::decode::<protocol::Task>(b).ok())
+        .expect("a task in the recording");
+    let protocol::TaskKind::Team { contacts, .. } = &task.kind else { panic!("not a team task: {task:?}") };
+    assert_eq!(contacts.len(), 2);
+    for c in contacts {
+        let got: Vec<protocol::Assignment> = topic(&o, &format!("/assign/{}", c.robot))
+            .iter()
+            .map(|b| protocol::decode::<protocol::Assignment>(b).expect("an assignment"))
+            .collect();
+        assert!(!got.is_empty(), "no assignment for robot {}", c.robot);
+        assert!(got.iter().all(|a| a.robot == c.robot && a.contact == *c && a.version == task.version), "{got:?}");
+    }
+}

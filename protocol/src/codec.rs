@@ -307,6 +307,17 @@ impl Validate for TaskState {
     }
 }
 
+impl Validate for Assignment {
+    fn validate(&self) -> Result<(), String> {
+        time(self.time_s)?;
+        let c = &self.contact;
+        if c.robot != self.robot {
+            return Err(format!("contact of robot {} in robot {}'s assignment", c.robot, self.robot));
+        }
+        c.point.iter().chain(&c.normal).chain(std::iter::once(&c.angle)).try_for_each(|v| finite("contact", *v))
+    }
+}
+
 impl Validate for TickAck {
     fn validate(&self) -> Result<(), String> {
         time(self.time_s)

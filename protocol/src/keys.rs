@@ -55,6 +55,10 @@ impl Keys {
     pub fn state(&self) -> String {
         format!("{}/state", self.root)
     }
+    /// A team task's assignment of `robot` ([`crate::Assignment`]).
+    pub fn assign(&self, robot: u32) -> String {
+        format!("{}/assign/{robot}", self.root)
+    }
     pub fn cmd(&self, robot: u32) -> String {
         format!("{}/robot/{robot}/cmd", self.root)
     }

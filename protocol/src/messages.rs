@@ -350,6 +350,39 @@ pub struct TeamContact {
     pub normal: [f64; 2],
 }
 
+/// One robot's part in a team task: its contact, under task `version` (published with
+/// each team task, for the robot and for observers; the task itself carries every
+/// contact, since each agent solves the whole force distribution). Key:
+/// `pushswarm/<run>/assign/<robot>`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Assignment {
+    /// The task's seq and version this assignment belongs to.
+    pub seq: u64,
+    pub time_s: f64,
+    pub version: u64,
+    pub robot: u32,
+    pub contact: TeamContact,
+}
+
+impl Task {
+    /// The assignments a team task makes, one per robot (none for other tasks).
+    pub fn assignments(&self) -> Vec<Assignment> {
+        match &self.kind {
+            TaskKind::Team { contacts, .. } => contacts
+                .iter()
+                .map(|c| Assignment {
+                    seq: self.seq,
+                    time_s: self.time_s,
+                    version: self.version,
+                    robot: c.robot,
+                    contact: *c,
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// The coordinator's task: computed from frame `seq - 1`, valid from tick `seq` on.
 /// Published when it changes (a new `version`) and once a second as a heartbeat.
 /// Key: `pushswarm/<run>/task`.

@@ -11,7 +11,7 @@ pub fn name(short: &str) -> String {
 }
 
 /// The short names of every message type on the bus.
-pub const MESSAGES: [&str; 10] = [
+pub const MESSAGES: [&str; 11] = [
     "WorldFrame",
     "WheelCommand",
     "Task",
@@ -22,6 +22,7 @@ pub const MESSAGES: [&str; 10] = [
     "RunSummary",
     "SimStats",
     "TaskState",
+    "Assignment",
 ];
 
 /// The schema of the message type named `short` (one of [`MESSAGES`]).
@@ -37,6 +38,7 @@ pub fn message(short: &str) -> Option<Schema> {
         "RunSummary" => schema_for!(RunSummary),
         "SimStats" => schema_for!(SimStats),
         "TaskState" => schema_for!(TaskState),
+        "Assignment" => schema_for!(Assignment),
         _ => return None,
     })
 }

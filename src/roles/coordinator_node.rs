@@ -23,6 +23,8 @@ struct State {
     tick: Publisher<'static>,
     density: Publisher<'static>,
     summary: Publisher<'static>,
+    /// `assign/<id>`, one per robot (team tasks' assignments).
+    assign: Vec<Publisher<'static>>,
     /// The newest density published (for the `state` queryable).
     last_density: Option<Density>,
     last_seq: u64,
@@ -30,6 +32,16 @@ struct State {
 }
 
 impl State {
+    /// Publishes a team task's assignments, each on its robot's `assign/<id>`.
+    fn put_assignments(&self, t: &protocol::Task) -> zenoh::Result<()> {
+        for a in t.assignments() {
+            if let Some(p) = self.assign.get(a.robot as usize) {
+                p.put(encode(&a)).wait()?;
+            }
+        }
+        Ok(())
+    }
+
     fn on_status(&mut self, key: &str, bytes: &[u8]) {
         self.c.on_status(key, bytes);
     }
@@ -49,6 +61,7 @@ impl State {
         }
         if let Some(t) = &step.task {
             r = r.and(self.task.put(encode(t)).wait());
+            r = r.and(self.put_assignments(t));
         }
         if let Some(d) = &step.density {
             r = r.and(self.density.put(encode(d)).wait());
@@ -90,12 +103,17 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         })
         .await?;
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();
+    let mut assign = Vec::with_capacity(n);
+    for id in 0..n {
+        assign.push(bus::publisher(&s, keys.assign(id as u32)).await?);
+    }
     let state = Arc::new(Mutex::new(State {
         c: Coordinator::new(scenario).with_run(keys.run()),
         task: bus::publisher(&s, keys.task()).await?,
         tick: bus::publisher(&s, keys.tick()).await?,
         density: bus::publisher(&s, keys.density()).await?,
         summary: bus::publisher(&s, keys.summary()).await?,
+        assign,
         last_density: None,
         last_seq: 0,
         done: Some(done_tx),
@@ -148,7 +166,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     }
     {
         let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
-        g.task.put(encode(&g.c.initial_task())).wait()?;
+        let task = g.c.initial_task();
+        g.task.put(encode(&task)).wait()?;
+        g.put_assignments(&task)?;
         if let Some(d) = g.c.initial_density() {
             g.density.put(encode(&d)).wait()?;
             g.last_density = Some(d);
