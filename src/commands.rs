@@ -206,6 +206,7 @@ pub fn team_optimise(
     effort: f64,
     clearance_m: f64,
     slip_rad: f64,
+    min_gap_rad: f64,
 ) -> ExitCode {
     use mechanics::grasp::optimise::{Placed, Placement};
     use protocol::scenario::{team, TaskSpec};
@@ -222,9 +223,17 @@ pub fn team_optimise(
     let effort_ok = effort.is_finite() && effort > 0.0 && effort <= 1e3;
     let clearance_ok = clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m);
     let slip_ok = slip_rad.is_finite() && (0.0..=1.0).contains(&slip_rad);
-    if !(effort_ok && clearance_ok && slip_ok) {
+    let gap_ok = min_gap_rad.is_finite() && (0.0..=std::f64::consts::PI).contains(&min_gap_rad);
+    if !(effort_ok && clearance_ok && slip_ok && gap_ok) {
         return fail(format!(
-            "--effort {effort} must be in (0, 1000], --clearance-m {clearance_m} in [0, 1] and --slip-rad {slip_rad} in [0, 1]"
+            "--effort {effort} must be in (0, 1000], --clearance-m {clearance_m} in [0, 1], --slip-rad {slip_rad} in [0, 1] and --min-gap-rad {min_gap_rad} in [0, π]"
+        ));
+    }
+    let n = t.contacts.len();
+    let size = mechanics::grasp::optimise::grid_size(grid, n);
+    if n > 4 || size > 5e6 {
+        return fail(format!(
+            "{n} robots on a grid of {grid}: {size:.3e} placements; the global search takes at most 4 robots and 5e6 placements (use a coarser --grid)"
         ));
     }
     let o = &sc.objects[t.object as usize];
@@ -235,7 +244,7 @@ pub fn team_optimise(
         robots: t.contacts.len(),
         robot_radius: sc.robot_model.body_radius,
         clearance_m,
-        min_gap_rad: 0.0,
+        min_gap_rad,
         contact_mu: team::contact_mu(o, &sc.robot_model),
         limit_surface: team::limit_surface(o),
         twists: &twists,
@@ -253,7 +262,7 @@ pub fn team_optimise(
             c.peak_force_n
         );
     };
-    let mut own = t.contacts.clone();
+    let mut own: Vec<f64> = t.contacts.iter().map(|a| a.rem_euclid(std::f64::consts::TAU)).collect();
     own.sort_by(|a, b| b.total_cmp(a));
     match p.evaluate(&own) {
         Some(c) => describe("scenario's contacts", &c),

@@ -259,6 +259,10 @@ enum Cmd {
         /// (robustness to the contacts' sliding; 0, the default, turns it off).
         #[arg(long, default_value_t = 0.0)]
         slip_rad: f64,
+        /// ε of (3.18): the least angle between successive robots, rad (0: the clearance
+        /// alone keeps them apart).
+        #[arg(long, default_value_t = 0.0)]
+        min_gap_rad: f64,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
@@ -545,8 +549,8 @@ fn main() -> ExitCode {
         }
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
-        Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m, slip_rad } => {
-            commands::team_optimise(&scenario, grid, polish, effort, clearance_m, slip_rad)
+        Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m, slip_rad, min_gap_rad } => {
+            commands::team_optimise(&scenario, grid, polish, effort, clearance_m, slip_rad, min_gap_rad)
         }
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {

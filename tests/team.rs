@@ -107,6 +107,13 @@ fn misshapen_team_tasks_are_refused_with_their_field() {
         assert_ne!(s, spline, "{from}");
         let e = parse("bad.toml", &s).unwrap_err();
         assert_eq!(e.field, field, "{e}");
+        assert!(e.line.is_some(), "{e}");
+        // The same with the contacts drawn by the seed (the loader samples the
+        // trajectory for its filters before anything else reads it).
+        let drawn = s.replace("contacts = [5.4978, 4.7124, 3.9270]\n", "");
+        assert_ne!(drawn, s);
+        let e = parse("bad.toml", &drawn).unwrap_err();
+        assert_eq!(e.field, field, "drawn contacts: {e}");
     }
     bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.2]", "task.contacts");
     bad("robots = 3", "robots = 3\ncontacts = [3.0, 3.05, 3.1]", "task.contacts");

@@ -127,7 +127,7 @@ impl Coordinator {
                 geo::transform(&self.sc.objects[t.object as usize].shape.outline(), pose[0], pose[1], pose[2]);
             let radius = self.sc.robot_model.body_radius;
             // Force procedure: the forces the agents' QP asks of each robot, this frame.
-            let asked: Option<Vec<P2>> = (t.procedure == Procedure::Force).then(|| {
+            let asked: Option<Vec<(u32, P2)>> = (t.procedure == Procedure::Force).then(|| {
                 let TaskKind::Team { contacts, .. } = &self.current else { return Vec::new() };
                 let start = self.sc.objects[t.object as usize].pose;
                 let Some(task) = ForceTask::of(&self.sc, t.object, start, &t.trajectory, t.start_s, contacts, t.gains)
@@ -138,7 +138,7 @@ impl Coordinator {
                 let (forces, residual) = force_distribution(o, &task, frame.time_s);
                 watch.qp_us.push(t0.elapsed().as_secs_f64() * 1e6);
                 watch.residuals.push(residual);
-                forces
+                contacts.iter().map(|c| c.robot).zip(forces).collect()
             });
             for (i, r) in frame.robots.iter().enumerate().take(watch.robots.len()) {
                 watch.robots[i].push([r.pose.x, r.pose.y]);
@@ -150,7 +150,8 @@ impl Coordinator {
                 };
                 // Under the force procedure a robot the QP gives no force is not pushing
                 // by design: being off the object then is no loss.
-                let idle = asked.as_ref().is_some_and(|f| f.get(i).is_some_and(|f| f[0].hypot(f[1]) < NEEDED_N));
+                let idle =
+                    asked.as_ref().is_some_and(|f| f.iter().any(|(id, f)| *id == r.id && f[0].hypot(f[1]) < NEEDED_N));
                 if gap <= GAP_M || idle {
                     watch.last_touch[i] = frame.time_s;
                 }

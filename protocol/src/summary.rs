@@ -151,7 +151,7 @@ pub struct Metrics {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peak_contact_force_n: Option<f64>,
     /// Team, force procedure: the residual ‖F_o,d − G F_c‖ of the force QP (3.22) over
-    /// the push, RMS and max, N.
+    /// the push, RMS and max (the norm of [f_x, f_y, τ]: N and N m together).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub qp_residual_rms_n: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -71,6 +71,30 @@ pub struct Placed {
     pub peak_force_n: f64,
 }
 
+/// The best `keep` placements seen so far (memory bounded by `keep`, not by the grid).
+struct Best {
+    keep: usize,
+    found: Vec<Placed>,
+    evaluated: usize,
+}
+
+impl Best {
+    fn offer(&mut self, p: Placed) {
+        self.evaluated += 1;
+        self.found.push(p);
+        if self.found.len() >= 2 * self.keep {
+            self.found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+            self.found.truncate(self.keep);
+        }
+    }
+}
+
+/// How many placements the grid search of `robots` robots on `steps` angles evaluates at
+/// most: C(steps, robots).
+pub fn grid_size(steps: usize, robots: usize) -> f64 {
+    (0..robots.min(steps)).map(|i| (steps - i) as f64 / (i + 1) as f64).product()
+}
+
 /// The search's outcome.
 #[derive(Debug, Clone)]
 pub struct Optimum {
@@ -158,21 +182,23 @@ impl Placement<'_> {
             return None;
         }
         let grid: Vec<f64> = (0..steps).map(|k| TAU * k as f64 / steps as f64).collect();
-        let mut found: Vec<Placed> = Vec::new();
+        let mut best = Best { keep: polish.max(1), found: Vec::new(), evaluated: 0 };
         let mut angles = vec![0.0; self.robots];
-        self.each_decreasing(&grid, 0, steps, &mut angles, &mut found);
-        let evaluated = found.len();
-        found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        let best =
-            found.into_iter().take(polish.max(1)).map(|p| self.refine(p)).min_by(|a, b| a.cost.total_cmp(&b.cost))?;
+        self.each_decreasing(&grid, 0, steps, &mut angles, &mut best);
+        let evaluated = best.evaluated;
+        best.found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        best.found.truncate(best.keep);
+        let best = best.found.into_iter().map(|p| self.refine(p)).min_by(|a, b| a.cost.total_cmp(&b.cost))?;
         Some(Optimum { best, evaluated })
     }
 
     /// Evaluates every strictly decreasing choice of grid angles for positions `k..`,
     /// each below grid index `below`.
-    fn each_decreasing(&self, grid: &[f64], k: usize, below: usize, angles: &mut [f64], found: &mut Vec<Placed>) {
+    fn each_decreasing(&self, grid: &[f64], k: usize, below: usize, angles: &mut [f64], found: &mut Best) {
         if k == angles.len() {
-            found.extend(self.evaluate(angles));
+            if let Some(p) = self.evaluate(angles) {
+                found.offer(p);
+            }
             return;
         }
         let left = angles.len() - k - 1; // positions still to fill after this one

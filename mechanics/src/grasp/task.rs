@@ -115,6 +115,8 @@ impl Trajectory {
                 let w = std::f64::consts::TAU / wavelength_m;
                 (amplitude_m * (w * x).sin(), amplitude_m * w * (w * x).cos(), -amplitude_m * w * w * (w * x).sin())
             }
+            // Fewer than 4 values make no cubic (the loader refuses them): a constant.
+            Path::Bspline { control } if control.len() < 4 => (control.first().copied().unwrap_or(0.0), 0.0, 0.0),
             Path::Bspline { control } => {
                 let l = self.length_m;
                 let [y, dy, ddy] = bspline(&clamped_knots(control.len()), control, 3, (x / l).clamp(0.0, 1.0));
@@ -135,6 +137,8 @@ impl Trajectory {
     pub fn pose(&self, t: f64) -> [f64; 3] {
         let (x, _) = self.progress(t);
         let (y, dy, _) = self.y(x);
+        // Relative to the path's start, so every path starts at the start pose.
+        let y = y - self.y(0.0).0;
         let th = match self.heading {
             Heading::Constant => 0.0,
             Heading::Tangent => dy.atan() - self.y(0.0).1.atan(),
@@ -254,10 +258,11 @@ mod tests {
             heading: Heading::Constant,
             direction: 0.0,
         };
-        // Clamped: y(0) = c₀, y(L) = cₙ₋₁.
-        let curve = tr(vec![0.0, 0.3, -0.1, 0.2, 0.5]);
+        // Clamped: y(0) = c₀, y(L) = cₙ₋₁; the pose is relative to the path's start.
+        let curve = tr(vec![0.1, 0.3, -0.1, 0.2, 0.5]);
+        assert_eq!((curve.y(0.0).0, curve.y(2.0).0), (0.1, 0.5));
         assert!(curve.pose(0.0)[1].abs() < 1e-12);
-        assert!((curve.pose(10.0)[1] - 0.5).abs() < 1e-12);
+        assert!((curve.pose(10.0)[1] - 0.4).abs() < 1e-12);
         // Control values on a line give that line (linear precision): the Greville
         // abscissae of the clamped cubic with 5 values are 0, 1/6, 1/2, 5/6, 1.
         let g = [0.0, 1.0 / 6.0, 0.5, 5.0 / 6.0, 1.0];

@@ -296,3 +296,66 @@ pub fn robots(object: &ObjectSpec, contacts: &[f64], model: &RobotModel) -> Opti
         })
         .collect()
 }
+
+#[cfg(test)]
+mod force_tests {
+    use super::*;
+    use crate::{ObjectState, Pose2, TeamContact, Twist2};
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    /// Two contacts behind the thesis's ellipse (object frame), a straight push along
+    /// the object's x from a start pose turned by 90° (so the push goes along world +y).
+    fn task_at<'a>(contacts: &'a [TeamContact], trajectory: &'a TrajectorySpec) -> ForceTask<'a> {
+        ForceTask {
+            contacts,
+            start: [0.0, 0.0, FRAC_PI_2],
+            trajectory,
+            start_s: 0.0,
+            gains: ForceGains::default(),
+            limit_surface: mechanics::grasp::LimitSurface::new(0.6, 0.3, 0.0072, 9.81),
+            contact_mu: 0.2,
+            radius: 0.05,
+        }
+    }
+
+    #[test]
+    fn the_wrench_is_asked_in_the_object_frame_whatever_its_heading() {
+        let contacts: Vec<TeamContact> = [PI - 0.3, PI + 0.3]
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let c = Contact::on_ellipse(0.5, 0.2, *a);
+                TeamContact { robot: i as u32, angle: *a, point: c.p, normal: c.n }
+            })
+            .collect();
+        let line = TrajectorySpec::Polynomial {
+            coefficients: vec![],
+            length_m: 1.0,
+            duration_s: 20.0,
+            heading: HeadingSpec::Constant,
+            direction_rad: 0.0,
+        };
+        let task = task_at(&contacts, &line);
+        let t = 10.0;
+        let (x, v) = line.trajectory().world(task.start, t);
+        assert!(v[0].abs() < 1e-12 && v[1] > 0.0, "the push goes along world +y: {v:?}");
+        // On its reference: only the feed-forward (3.21), μ m g along the object's +x,
+        // which the two contacts behind give exactly.
+        let on = ObjectState {
+            id: 0,
+            pose: Pose2 { x: x[0], y: x[1], theta: x[2] },
+            twist: Twist2 { vx: v[0], vy: v[1], omega: v[2] },
+        };
+        let (f, residual) = force_distribution(&on, &task, t);
+        let total = [f[0][0] + f[1][0], f[0][1] + f[1][1]];
+        let mumg = 0.6 * 0.3 * 9.81;
+        assert!(residual < 1e-2, "residual {residual}");
+        assert!((total[0] - mumg).abs() < 0.01 * mumg && total[1].abs() < 1e-2, "object-frame total {total:?}");
+        // 5 cm behind its reference (world −y, the object's −x): K_P more along its +x.
+        let behind = ObjectState { pose: Pose2 { y: x[1] - 0.05, ..on.pose }, ..on };
+        let (f, _) = force_distribution(&behind, &task, t);
+        let more = f[0][0] + f[1][0] - total[0];
+        let kp = ForceGains::default().kp[0];
+        assert!((more - kp * 0.05).abs() < 0.02 * kp * 0.05, "{more} N more, K_P e = {}", kp * 0.05);
+    }
+}

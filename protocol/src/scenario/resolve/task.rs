@@ -88,27 +88,7 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
                 super::within(cx, &tsp, &format!("task.gains.{name}"), *v, 0.0, MAX_MAGNITUDE)?;
             }
             positive(cx, &tsp, "task.loss_s", t.loss_s)?;
-            for (f, v) in t.trajectory.numbers() {
-                let field = format!("task.trajectory.{f}");
-                match f {
-                    "coefficients" | "amplitude_m" | "control" => {
-                        super::within(cx, &tsp, &field, v, -MAX_MAGNITUDE, MAX_MAGNITUDE)?
-                    }
-                    "direction_rad" => {
-                        super::within(cx, &tsp, &field, v, -std::f64::consts::TAU, std::f64::consts::TAU)?
-                    }
-                    _ => positive(cx, &tsp, &field, v)?,
-                }
-            }
-            if let super::super::TrajectorySpec::Bspline { control, .. } = &t.trajectory {
-                if control.len() < 4 {
-                    return cx.err(
-                        Some(tsp),
-                        "task.trajectory.control",
-                        format!("a cubic b-spline needs at least 4 control values, not {}", control.len()),
-                    );
-                }
-            }
+            check_trajectory(cx, &tsp, &t.trajectory)?;
             let end = t.start_s + t.trajectory.duration_s();
             if end > w.time_limit_s {
                 return cx.err(
@@ -190,6 +170,36 @@ pub(super) fn noise(cx: &Ctx, n: Option<Spanned<NoiseSpec>>) -> Result<NoiseSpec
     Ok(noise)
 }
 
+/// A team trajectory's numbers bounded and its shape well-formed (before anything
+/// samples it: the loader draws random contacts from its twists).
+pub(super) fn check_trajectory(
+    cx: &Ctx,
+    tsp: &std::ops::Range<usize>,
+    trajectory: &crate::scenario::TrajectorySpec,
+) -> Result<()> {
+    let tsp = tsp.clone();
+    for (f, v) in trajectory.numbers() {
+        let field = format!("task.trajectory.{f}");
+        match f {
+            "coefficients" | "amplitude_m" | "control" => {
+                super::within(cx, &tsp, &field, v, -MAX_MAGNITUDE, MAX_MAGNITUDE)?
+            }
+            "direction_rad" => super::within(cx, &tsp, &field, v, -std::f64::consts::TAU, std::f64::consts::TAU)?,
+            _ => positive(cx, &tsp, &field, v)?,
+        }
+    }
+    if let crate::scenario::TrajectorySpec::Bspline { control, .. } = &trajectory {
+        if control.len() < 4 {
+            return cx.err(
+                Some(tsp),
+                "task.trajectory.control",
+                format!("a cubic b-spline needs at least 4 control values, not {}", control.len()),
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Mode "team": robot i at contact i of the object, the contacts given or drawn by the
 /// seed (sorted uniform polar angles that pass the §3.1.4 filters: no two robots
 /// overlap, every inward normal within ±π/2 of the push's initial velocity).
@@ -203,6 +213,7 @@ pub(super) fn team_robots(
 ) -> Result<(Vec<RobotSpec>, Vec<f64>)> {
     use crate::scenario::team;
     use rand::{Rng, SeedableRng};
+    check_trajectory(cx, tsp, &trajectory)?;
     if !(1..=8).contains(&n) {
         return cx.err(Some(tsp.clone()), "task.robots", format!("must be 1 to 8, got {n}"));
     }
