@@ -194,53 +194,90 @@ pub fn mpc_step_us(horizon: usize, steps: usize) -> (f64, f64) {
     (m.step_median_us, m.step_p99_us)
 }
 
-/// What one LTV MPC step costs, and clarabel's part of it.
+/// What one LTV MPC step costs with each solver, and the QP's part of it.
 pub struct MpcBench {
+    /// clarabel: the whole step, median and p99, µs.
     pub step_median_us: f64,
     pub step_p99_us: f64,
     /// The QP solve alone (clarabel's `solve`), median.
     pub solve_median_us: f64,
     /// Interior-point iterations, median.
     pub iterations_median: f64,
+    /// The condensed dual active-set solver: the whole step, median and p99, µs.
+    pub condensed_step_median_us: f64,
+    pub condensed_step_p99_us: f64,
+    /// Its QP solve (condensing included), median, µs.
+    pub condensed_solve_median_us: f64,
+    /// Active-set changes, median.
+    pub condensed_iterations_median: f64,
+    /// The largest difference between the two solvers' inputs u_0 … u_{p−1} on the same
+    /// QPs (clarabel's controller's, re-solved condensed), m/s² or rad/s².
+    pub max_input_difference: f64,
 }
 
-/// [`mpc_step_us`] with the solver's share.
+/// [`mpc_step_us`] with the solvers' shares: one controller per solver, each driving
+/// its own copy of the plant along the same S-curve; clarabel's QPs are also re-solved
+/// by the condensed solver to compare their solutions on the same problems.
 pub fn mpc_step(horizon: usize, steps: usize) -> MpcBench {
-    use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
+    use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint, QpSolver};
     use control::reference::Trajectory;
     let path: Vec<[f64; 2]> =
         (0..=400).map(|i| i as f64 / 400.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
     let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
     let obstacles: Vec<DiscObstacle> =
         (0..6).map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 }).collect();
-    let mut mpc = LtvMpc::new(MpcParams { horizon, ..MpcParams::default() });
-    mpc.set_stopwatch(mechanics::timing::Stopwatch::new(Some(crate::wall_clock)));
     let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
-    let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
-    let mut times = Vec::with_capacity(steps);
-    let mut solve = Vec::with_capacity(steps);
-    let mut iters = Vec::with_capacity(steps);
-    for k in 0..steps {
-        let t = (k as f64 * 0.1) % traj.duration();
-        if k > 0 && t < 0.1 {
-            x = [0.0, 0.01, 0.0, 0.0, 0.0];
-            mpc.reset();
+    let mut max_diff: f64 = 0.0;
+    let mut run = |solver: QpSolver, compare: bool| {
+        let mut mpc = LtvMpc::new(MpcParams { horizon, solver, ..MpcParams::default() });
+        mpc.set_stopwatch(mechanics::timing::Stopwatch::new(Some(crate::wall_clock)));
+        let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
+        let (mut times, mut solve, mut iters) =
+            (Vec::with_capacity(steps), Vec::with_capacity(steps), Vec::with_capacity(steps));
+        for k in 0..steps {
+            let t = (k as f64 * 0.1) % traj.duration();
+            if k > 0 && t < 0.1 {
+                x = [0.0, 0.01, 0.0, 0.0, 0.0];
+                mpc.reset();
+            }
+            let s = Instant::now();
+            let out = mpc.step(&x, &traj, t, Some(push), &obstacles);
+            times.push(s.elapsed().as_secs_f64() * 1e6);
+            solve.push(out.solve_time_s * 1e6);
+            iters.push(f64::from(out.iterations));
+            if compare && out.solved {
+                let u = mpc.planned_inputs();
+                if let Ok(c) = mpc.solve_condensed() {
+                    for (i, ui) in u.iter().enumerate() {
+                        max_diff = max_diff.max((c.z[2 * i] - ui[0]).abs()).max((c.z[2 * i + 1] - ui[1]).abs());
+                    }
+                } else {
+                    max_diff = f64::INFINITY;
+                }
+            }
+            let mut pose = [x[0], x[1], x[2]];
+            mechanics::kinematics::advance_unicycle(&mut pose, out.v, out.omega, 0.1, 10);
+            x[..3].copy_from_slice(&pose);
+            x[3] = out.v;
+            x[4] = out.omega;
         }
-        let s = Instant::now();
-        let out = mpc.step(&x, &traj, t, Some(push), &obstacles);
-        times.push(s.elapsed().as_secs_f64() * 1e6);
-        solve.push(out.solve_time_s * 1e6);
-        iters.push(out.iterations as f64);
-        let mut pose = [x[0], x[1], x[2]];
-        mechanics::kinematics::advance_unicycle(&mut pose, out.v, out.omega, 0.1, 10);
-        x[..3].copy_from_slice(&pose);
-        x[3] = out.v;
-        x[4] = out.omega;
+        let (step_median, step_p99) = mechanics::stats::median_p99(&mut times);
+        let (solve_median, _) = mechanics::stats::median_p99(&mut solve);
+        (step_median, step_p99, solve_median, mechanics::stats::median(&mut iters))
+    };
+    let a = run(QpSolver::Clarabel, true);
+    let b = run(QpSolver::Condensed, false);
+    MpcBench {
+        step_median_us: a.0,
+        step_p99_us: a.1,
+        solve_median_us: a.2,
+        iterations_median: a.3,
+        condensed_step_median_us: b.0,
+        condensed_step_p99_us: b.1,
+        condensed_solve_median_us: b.2,
+        condensed_iterations_median: b.3,
+        max_input_difference: max_diff,
     }
-    let (step_median_us, step_p99_us) = mechanics::stats::median_p99(&mut times);
-    let (solve_median_us, _) = mechanics::stats::median_p99(&mut solve);
-    let (iterations_median, _) = mechanics::stats::median_p99(&mut iters);
-    MpcBench { step_median_us, step_p99_us, solve_median_us, iterations_median }
 }
 
 /// The per-tick force distribution of thesis (3.22)–(3.24) for `contacts` robots on the

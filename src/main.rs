@@ -194,8 +194,16 @@ enum Cmd {
     },
     /// Only the agent coverage-step benchmark.
     BenchCoverage,
-    /// Only the LTV MPC step benchmark.
-    BenchMpc,
+    /// Only the LTV MPC step benchmark: clarabel and the condensed dual active-set solver
+    /// side by side (step time, solve time, iterations, ratio, and the largest difference
+    /// of their inputs on the same QPs).
+    ///
+    /// Example: `pushswarm bench-mpc --json`
+    BenchMpc {
+        /// Print a JSON array of objects with `solver`, `horizon`, `median_us`, `p99_us`.
+        #[arg(long)]
+        json: bool,
+    },
     /// Only the team-pushing benchmarks: the force distribution (thesis (3.22), NNLS) per
     /// tick, and the contact placement (3.16)-(3.19).
     BenchForceQp,
@@ -537,13 +545,35 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::BenchMpc => {
+        Cmd::BenchMpc { json } => {
+            let mut rows = Vec::new();
             for horizon in [10usize, 15, 30] {
                 let m = pushswarm::bench::mpc_step(horizon, 2000);
-                println!(
-                    "LTV MPC step, horizon {horizon}: median {:.0} µs, p99 {:.0} µs (clarabel's solve: median {:.0} µs, {:.0} iterations)",
-                    m.step_median_us, m.step_p99_us, m.solve_median_us, m.iterations_median
-                );
+                if !json {
+                    println!(
+                        "LTV MPC step, horizon {horizon}: clarabel median {:.0} µs, p99 {:.0} µs (solve {:.0} µs, {:.0} iterations); \
+                         condensed median {:.0} µs, p99 {:.0} µs (solve {:.0} µs, {:.0} active-set changes); ratio {:.1}x; \
+                         largest input difference on the same QPs {:.1e}",
+                        m.step_median_us,
+                        m.step_p99_us,
+                        m.solve_median_us,
+                        m.iterations_median,
+                        m.condensed_step_median_us,
+                        m.condensed_step_p99_us,
+                        m.condensed_solve_median_us,
+                        m.condensed_iterations_median,
+                        m.step_median_us / m.condensed_step_median_us,
+                        m.max_input_difference
+                    );
+                }
+                rows.push(serde_json::json!({"solver": "clarabel", "horizon": horizon, "median_us": m.step_median_us,
+                    "p99_us": m.step_p99_us, "solve_median_us": m.solve_median_us, "iterations_median": m.iterations_median}));
+                rows.push(serde_json::json!({"solver": "condensed", "horizon": horizon, "median_us": m.condensed_step_median_us,
+                    "p99_us": m.condensed_step_p99_us, "solve_median_us": m.condensed_solve_median_us,
+                    "iterations_median": m.condensed_iterations_median, "max_input_difference": m.max_input_difference}));
+            }
+            if json {
+                println!("{}", serde_json::Value::Array(rows));
             }
             ExitCode::SUCCESS
         }

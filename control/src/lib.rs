@@ -5,7 +5,9 @@
 //! MPC with contact forces (§2.4.6) are meant to sit beside [`ltv_mpc`], sharing
 //! [`error_model`], [`discretize`] and [`reference`].
 
+pub mod condensed;
 pub mod discretize;
+pub mod dual_qp;
 pub mod error_model;
 pub mod ltv_mpc;
 pub mod qp_pattern;

@@ -45,6 +45,19 @@ pub struct MpcParams {
     pub max_obstacles: usize,
     /// Linear penalty of the slacks.
     pub slack_weight: f64,
+    /// Which solver takes the QP.
+    pub solver: QpSolver,
+}
+
+/// The QP solver of a step: the same problem either way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum QpSolver {
+    /// clarabel's interior point on the sparse QP (states as variables).
+    #[default]
+    Clarabel,
+    /// The states eliminated, the dense QP by the dual active-set method
+    /// ([`crate::condensed`]).
+    Condensed,
 }
 
 impl Default for MpcParams {
@@ -62,6 +75,7 @@ impl Default for MpcParams {
             axle_length: 0.053,
             max_obstacles: 6,
             slack_weight: 1e6,
+            solver: QpSolver::Clarabel,
         }
     }
 }
@@ -112,31 +126,36 @@ struct Slots {
 }
 
 /// Row offsets of the constraint blocks.
-struct Rows {
-    dynamics: usize,
+pub(crate) struct Rows {
+    pub(crate) dynamics: usize,
     input: usize,
     rate: usize,
     wheel: usize,
     push: usize,
     obs: usize,
     slack: usize,
-    total: usize,
+    pub(crate) total: usize,
 }
 
 pub struct LtvMpc {
-    p: MpcParams,
+    pub(crate) p: MpcParams,
     solver: DefaultSolver<f64>,
-    a: Compiled,
+    pub(crate) a: Compiled,
+    /// The cost's Hessian (upper triangle), for the condensed solver.
+    pub(crate) p_mat: CscMatrix<f64>,
     slots: Slots,
-    rows: Rows,
-    b: Vec<f64>,
-    q: Vec<f64>,
+    pub(crate) rows: Rows,
+    pub(crate) b: Vec<f64>,
+    pub(crate) q: Vec<f64>,
     /// Previous solution's inputs (for the prediction and Δu).
     u_plan: Vec<Input>,
     u_prev: Input,
     e_pred: Vec<Error>,
     refs: Vec<RefPoint>,
-    steps: Vec<Step>,
+    pub(crate) steps: Vec<Step>,
+    /// The condensed solver's workspace and its last solution z.
+    pub(crate) condensed: crate::condensed::Workspace,
+    last_z: Vec<f64>,
     /// Obstacle scratch: (distance, index) to pick the nearest ones.
     nearest: Vec<(f64, usize)>,
     /// Times the solve when the shell turned it on.
@@ -147,7 +166,7 @@ pub struct LtvMpc {
 const WHEEL_SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)];
 
 /// Variable indices.
-fn u_col(i: usize, k: usize) -> usize {
+pub(crate) fn u_col(i: usize, k: usize) -> usize {
     2 * i + k
 }
 fn e_col(p: usize, j: usize, k: usize) -> usize {
@@ -264,6 +283,9 @@ impl LtvMpc {
         let solver = DefaultSolver::new(&pm.matrix, &q, &a.matrix, &b, &cones, settings())
             .expect("the MPC's QP is well formed by construction");
         LtvMpc {
+            p_mat: pm.matrix.clone(),
+            condensed: crate::condensed::Workspace::default(),
+            last_z: Vec::new(),
             u_plan: vec![[0.0; 2]; h],
             u_prev: [0.0; 2],
             e_pred: vec![[0.0; 5]; h + 1],
@@ -319,18 +341,36 @@ impl LtvMpc {
         }
         self.fill(push, obstacles, state);
         // QP (line 5).
-        let ok = self.solver.update_A(&self.a.matrix.nzval).is_ok()
-            && self.solver.update_b(&self.b).is_ok()
-            && self.solver.update_q(&self.q).is_ok();
-        assert!(ok, "clarabel refused a data update: presolve must be off");
-        // Timed here: clarabel's own `solve_time` includes the one-off setup.
-        let solver = &mut self.solver;
-        let ((), solve_time_s) = self.stopwatch.time(|| solver.solve());
-        let sol = &self.solver.solution;
-        let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        let (status, iterations, solve_time_s, x) = match self.p.solver {
+            QpSolver::Clarabel => {
+                let ok = self.solver.update_A(&self.a.matrix.nzval).is_ok()
+                    && self.solver.update_b(&self.b).is_ok()
+                    && self.solver.update_q(&self.q).is_ok();
+                assert!(ok, "clarabel refused a data update: presolve must be off");
+                // Timed here: clarabel's own `solve_time` includes the one-off setup.
+                let solver = &mut self.solver;
+                let ((), t) = self.stopwatch.time(|| solver.solve());
+                let sol = &self.solver.solution;
+                (sol.status, sol.iterations, t, None)
+            }
+            QpSolver::Condensed => {
+                let stopwatch = self.stopwatch;
+                let (r, t) = stopwatch.time(|| self.solve_condensed());
+                match r {
+                    Ok(c) => {
+                        self.last_z.clone_from(&c.z);
+                        (SolverStatus::Solved, c.iterations as u32, t, Some(c.z))
+                    }
+                    Err(crate::dual_qp::QpError::Infeasible) => (SolverStatus::PrimalInfeasible, 0, t, None),
+                    Err(_) => (SolverStatus::NumericalError, 0, t, None),
+                }
+            }
+        };
+        let sol_x: &[f64] = x.as_deref().unwrap_or(&self.solver.solution.x);
+        let solved = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved);
         let u0 = if solved {
             for i in 0..h {
-                self.u_plan[i] = [sol.x[u_col(i, 0)], sol.x[u_col(i, 1)]];
+                self.u_plan[i] = [sol_x[u_col(i, 0)], sol_x[u_col(i, 1)]];
             }
             self.u_plan[0]
         } else {
@@ -342,16 +382,21 @@ impl LtvMpc {
             ]
         };
         self.u_prev = u0;
-        let slack = if solved { sol.x[7 * h].max(sol.x[7 * h + 1]).max(0.0) } else { 0.0 };
+        let slack = if solved { sol_x[7 * h].max(sol_x[7 * h + 1]).max(0.0) } else { 0.0 };
         MpcOutput {
             v: state[3] + ts * u0[0],
             omega: state[4] + ts * u0[1],
-            status: sol.status,
+            status,
             solved,
-            iterations: sol.iterations,
+            iterations,
             solve_time_s,
             slack,
         }
+    }
+
+    /// The last solution's inputs u_0 … u_{p−1} (the plan the next step shifts).
+    pub fn planned_inputs(&self) -> Vec<Input> {
+        self.u_plan.clone()
     }
 
     /// The predicted errors of the last step (ẽ, before the QP).
@@ -499,7 +544,13 @@ impl LtvMpc {
     /// The last solution's planned errors e_1 … e_p (in the QP's linear model).
     pub fn planned_errors(&self) -> Vec<Error> {
         let h = self.p.horizon;
-        let x = &self.solver.solution.x;
+        let x = match self.p.solver {
+            QpSolver::Clarabel => &self.solver.solution.x,
+            QpSolver::Condensed => &self.last_z,
+        };
+        if x.len() < 7 * h {
+            return Vec::new();
+        }
         (1..=h).map(|j| std::array::from_fn(|k| x[e_col(h, j, k)])).collect()
     }
 

@@ -2,7 +2,7 @@
 //! horizon in the QP's solution.
 
 use control::error_model::{state, RefPoint};
-use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
+use control::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint, QpSolver};
 use control::reference::Trajectory;
 
 fn line(len: f64) -> Vec<[f64; 2]> {
@@ -20,9 +20,9 @@ fn advance(x: &mut [f64; 5], v: f64, w: f64, dt: f64) {
 
 #[test]
 fn tracks_a_line_from_a_lateral_offset() {
-    for offset in [0.05, -0.05] {
+    for (offset, solver) in [(0.05, QpSolver::Clarabel), (-0.05, QpSolver::Clarabel), (0.05, QpSolver::Condensed)] {
         let traj = Trajectory::along(&line(1.0), 0.05, 0.1, 0.1, false);
-        let mut mpc = LtvMpc::new(MpcParams::default());
+        let mut mpc = LtvMpc::new(MpcParams { solver, ..MpcParams::default() });
         let mut x = [0.0, offset, 0.0, 0.0, 0.0];
         let mut t = 0.0;
         while t < traj.duration() + 3.0 {
@@ -37,10 +37,15 @@ fn tracks_a_line_from_a_lateral_offset() {
 
 #[test]
 fn constraints_hold_over_the_horizon() {
+    constraints_hold_with(QpSolver::Clarabel);
+    constraints_hold_with(QpSolver::Condensed);
+}
+
+fn constraints_hold_with(solver: QpSolver) {
     // A line with a lateral offset under the pushing constraint: the correction must not
     // turn tighter than r_lim, and wheel speeds stay within bounds, at every step of the
     // horizon of every solution.
-    let p = MpcParams::default();
+    let p = MpcParams { solver, ..MpcParams::default() };
     let traj = Trajectory::along(&line(1.0), 0.05, 0.1, 0.1, false);
     let mut mpc = LtvMpc::new(p.clone());
     let pc = PushConstraint { r_plus: 0.3, r_minus: -0.3, y_or: 0.0 };
@@ -95,10 +100,11 @@ fn the_pushing_constraint_slows_the_correction() {
 fn keeps_out_of_an_obstacle_on_the_path() {
     // One disc grazing the line (the robot must swerve) and one on it (the convex
     // approximation (2.60) is a wall across the path: the robot stops in front of it).
-    for (center, passes) in [([0.5, -0.07], true), ([0.5, 0.0], false)] {
+    let cases = [([0.5, -0.07], true), ([0.5, 0.0], false)];
+    for ((center, passes), solver) in cases.iter().flat_map(|c| [(*c, QpSolver::Clarabel), (*c, QpSolver::Condensed)]) {
         let traj = Trajectory::along(&line(1.0), 0.05, 0.1, 0.1, false);
         let obs = [DiscObstacle { center, radius: 0.1 }];
-        let mut mpc = LtvMpc::new(MpcParams::default());
+        let mut mpc = LtvMpc::new(MpcParams { solver, ..MpcParams::default() });
         let mut x = [0.0, 0.0, 0.0, 0.0, 0.0];
         let mut closest = f64::INFINITY;
         for i in 0..300 {
@@ -107,8 +113,8 @@ fn keeps_out_of_an_obstacle_on_the_path() {
             advance(&mut x, out.v, out.omega, 0.1);
             closest = closest.min((x[0] - center[0]).hypot(x[1] - center[1]));
         }
-        assert!(closest > 0.1 - 2e-3, "entered the obstacle at {center:?}: {closest}");
-        assert_eq!(x[0] > 0.9, passes, "{center:?}: ended at {x:?}");
+        assert!(closest > 0.1 - 2e-3, "{solver:?}: entered the obstacle at {center:?}: {closest}");
+        assert_eq!(x[0] > 0.9, passes, "{solver:?}, {center:?}: ended at {x:?}");
     }
 }
 

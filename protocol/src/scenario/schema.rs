@@ -450,6 +450,18 @@ pub struct PushParams {
     /// fraction of the way from the odometry prediction to the motion capture each tick
     /// (1 = use the measurement as it is).
     pub pose_filter_gain: f64,
+    /// The LTV MPC's QP solver: "condensed" (the errors eliminated, a dense dual
+    /// active-set solve) or "clarabel" (the sparse interior point); the same QP.
+    pub mpc_solver: MpcSolver,
+}
+
+/// The LTV MPC's QP solver (`controller.push.mpc_solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcSolver {
+    #[default]
+    Clarabel,
+    Condensed,
 }
 
 impl Default for PushParams {
@@ -469,6 +481,7 @@ impl Default for PushParams {
             preemptive_tries: 8,
             corrections: 0,
             pose_filter_gain: 0.25,
+            mpc_solver: MpcSolver::default(),
         }
     }
 }
