@@ -135,7 +135,7 @@ impl LtvMpc {
             }
         }
         // Inequality rows: A z ≤ b becomes (A T) y ≤ b − A t.
-        let first = 5 * p;
+        let first = self.rows.dynamics + 5 * p;
         let rows = self.rows.total - first;
         w.c.clear();
         w.c.resize(rows * ny, 0.0);

@@ -21,6 +21,8 @@ pub enum QpError {
     Infeasible,
     /// More active-set changes than the limit.
     IterationLimit,
+    /// G, a, C or b holds a NaN or an infinity.
+    NotFinite,
 }
 
 /// A solution: x, the multipliers of the constraints (0 when inactive) and the number
@@ -57,6 +59,9 @@ impl DualQp {
         let n = a.len();
         let m = b.len();
         assert!(g.len() == n * n && c.len() == m * n, "G is {} for n = {n}, C {} for m = {m}", g.len(), c.len());
+        if [g, a, c, b].iter().any(|v| v.iter().any(|x| !x.is_finite())) {
+            return Err(QpError::NotFinite);
+        }
         self.reset(n);
         self.factor(g)?;
         // x = −G⁻¹ a = −J Jᵀ a.
@@ -118,9 +123,11 @@ impl DualQp {
                         }
                     }
                 }
-                // Full step: p satisfied.
-                let zn = dot(&self.z, &self.np);
-                let t2 = if dot(&self.z, &self.z) > 1e-24 {
+                // Full step: p satisfied. zᵀn_p = ‖d₂‖², computed so that rounding
+                // cannot make it negative, and judged against ‖d‖².
+                let zn: f64 = self.d[q..].iter().map(|v| v * v).sum();
+                let dd: f64 = self.d.iter().map(|v| v * v).sum();
+                let t2 = if zn > 1e-14 * dd {
                     let s = dot(&self.np, &self.x) + b[p];
                     -s / zn
                 } else {
@@ -136,7 +143,8 @@ impl DualQp {
                     }
                 }
                 for i in 0..q {
-                    self.u[i] -= t * self.rr[i];
+                    // Rounding must not leave a multiplier below 0 (a negative t1 next).
+                    self.u[i] = (self.u[i] - t * self.rr[i]).max(0.0);
                 }
                 u_p += t;
                 if t2.is_finite() && t2 <= t1.0 {
@@ -282,6 +290,9 @@ mod tests {
         assert_eq!(e, Err(QpError::Infeasible));
         let e = DualQp::default().solve(&[1.0, 2.0, 2.0, 1.0], &[0.0, 0.0], &[], &[], 1e-12);
         assert_eq!(e, Err(QpError::NotPositiveDefinite(1)));
+        // A NaN anywhere is an error, not a NaN "solution".
+        let e = DualQp::default().solve(&[1.0], &[0.0], &[1.0], &[f64::NAN], 1e-12);
+        assert_eq!(e, Err(QpError::NotFinite));
     }
 
     /// Random strictly convex QPs with many constraints, checked against the KKT

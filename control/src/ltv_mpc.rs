@@ -106,8 +106,11 @@ pub struct MpcOutput {
     pub status: SolverStatus,
     /// Whether the QP was solved (otherwise the robot brakes).
     pub solved: bool,
+    /// clarabel: interior-point iterations; condensed: active-set changes (not
+    /// comparable counts).
     pub iterations: u32,
-    /// Wall time of the QP solve alone, s (0 unless a stopwatch is set).
+    /// Wall time of the QP solve alone, s (0 unless a stopwatch is set): clarabel's
+    /// `solve` without its data updates; the condensed solver's condensing and solve.
     pub solve_time_s: f64,
     /// Largest slack used (0 when every constraint held).
     pub slack: f64,
@@ -361,8 +364,14 @@ impl LtvMpc {
                         self.last_z.clone_from(&c.z);
                         (SolverStatus::Solved, c.iterations as u32, t, Some(c.z))
                     }
-                    Err(crate::dual_qp::QpError::Infeasible) => (SolverStatus::PrimalInfeasible, 0, t, None),
-                    Err(_) => (SolverStatus::NumericalError, 0, t, None),
+                    Err(e) => {
+                        self.last_z.clear();
+                        let status = match e {
+                            crate::dual_qp::QpError::Infeasible => SolverStatus::PrimalInfeasible,
+                            _ => SolverStatus::NumericalError,
+                        };
+                        (status, 0, t, None)
+                    }
                 }
             }
         };
