@@ -4,6 +4,7 @@
 //! workspace crates (DESIGN.md §3): each shell subscribes, calls `step`, publishes.
 
 pub mod bench;
+pub mod bench_cmds;
 pub mod bus;
 pub mod campaign;
 pub mod commands;

@@ -3,6 +3,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use protocol::keys::Keys;
+use pushswarm::bench_cmds;
 use pushswarm::commands::{self, fail};
 use pushswarm::launcher::{self, LaunchError, RunOptions, Transport};
 use pushswarm::roles::{agent_node, coordinator_node, simulator_node, Clock};
@@ -513,70 +514,10 @@ fn main() -> ExitCode {
                 Err(e) => fail(e),
             }
         }
-        Cmd::BenchCoverage => {
-            for n in [8usize, 20, 100, 1000] {
-                println!("coverage step, {n} robots: {:.1} µs", pushswarm::bench::coverage_step_us(n, 400));
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::LineTracking { offset, out } => {
-            let runs = pushswarm::line_tracking::all(offset);
-            print!("{}", pushswarm::line_tracking::table(&runs));
-            if let Err(e) = std::fs::create_dir_all(&out) {
-                return fail(e);
-            }
-            let svg = out.join("line-tracking.svg");
-            match pushswarm::line_tracking::svg(&svg, &runs) {
-                Ok(()) => {
-                    println!("figure: {}", svg.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(e),
-            }
-        }
-        Cmd::BenchForceQp => {
-            for n in [2usize, 3, 5] {
-                let (med, p99) = pushswarm::bench::force_qp_us(n, 20_000);
-                println!("force distribution (3.22), {n} contacts: median {med:.2} µs, p99 {p99:.2} µs");
-            }
-            for n in [2usize, 3] {
-                let (med, max, evaluated) = pushswarm::bench::placement_s(n, 5);
-                println!("contact placement (3.16)-(3.19), {n} robots: median {med:.3} s, max {max:.3} s of 5 ({evaluated} grid placements, 20 refined)");
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::BenchMpc { json } => {
-            let mut rows = Vec::new();
-            for horizon in [10usize, 15, 30] {
-                let m = pushswarm::bench::mpc_step(horizon, 2000);
-                if !json {
-                    println!(
-                        "LTV MPC step, horizon {horizon}: clarabel median {:.0} µs, p99 {:.0} µs (solve {:.0} µs, {:.0} iterations); \
-                         condensed median {:.0} µs, p99 {:.0} µs (solve {:.0} µs, {:.0} active-set changes); ratio {:.1}x; \
-                         largest input difference on the same QPs {:.1e}",
-                        m.step_median_us,
-                        m.step_p99_us,
-                        m.solve_median_us,
-                        m.iterations_median,
-                        m.condensed_step_median_us,
-                        m.condensed_step_p99_us,
-                        m.condensed_solve_median_us,
-                        m.condensed_iterations_median,
-                        m.step_median_us / m.condensed_step_median_us,
-                        m.max_input_difference
-                    );
-                }
-                rows.push(serde_json::json!({"solver": "clarabel", "horizon": horizon, "median_us": m.step_median_us,
-                    "p99_us": m.step_p99_us, "solve_median_us": m.solve_median_us, "iterations_median": m.iterations_median}));
-                rows.push(serde_json::json!({"solver": "condensed", "horizon": horizon, "median_us": m.condensed_step_median_us,
-                    "p99_us": m.condensed_step_p99_us, "solve_median_us": m.condensed_solve_median_us,
-                    "iterations_median": m.condensed_iterations_median, "max_input_difference": m.max_input_difference}));
-            }
-            if json {
-                println!("{}", serde_json::Value::Array(rows));
-            }
-            ExitCode::SUCCESS
-        }
+        Cmd::BenchCoverage => bench_cmds::coverage(),
+        Cmd::LineTracking { offset, out } => bench_cmds::line_tracking(offset, &out),
+        Cmd::BenchForceQp => bench_cmds::force_qp(),
+        Cmd::BenchMpc { json } => bench_cmds::mpc(json),
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
         Cmd::TeamOptimise { scenario, grid, polish, effort, clearance_m, slip_rad, min_gap_rad } => {
