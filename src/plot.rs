@@ -128,6 +128,56 @@ pub fn trajectories_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result
     Ok(())
 }
 
+/// Lines over time on one chart: `(label, points)` each.
+pub fn time_series_svg(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+) -> Result<(), Error> {
+    let t_end = series.iter().flat_map(|(_, p)| p.last().map(|q| q.0)).fold(1e-3, f64::max);
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|(_, p)| p.iter().map(|q| q.1))
+        .fold((0.0f64, 1e-6f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let pad = 0.05 * (hi - lo);
+    let root = SVGBackend::new(path, (900, 400)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))?;
+    chart.configure_mesh().x_desc("t [s]").y_desc(y_desc).draw()?;
+    for (i, (label, pts)) in series.iter().enumerate() {
+        let c = Palette99::pick(i).to_rgba();
+        chart
+            .draw_series(std::iter::once(PathElement::new(thin(pts), c.stroke_width(2))))?
+            .label(label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], c.stroke_width(2)));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// A track run's figures: the tracking error over time (thesis Figs. 2.10, 2.14, 2.16) in
+/// `tracking.svg`, and each wheel's longitudinal slip (Figs. 2.12–2.13, 2.15, 2.17) in
+/// `slip.svg`.
+pub fn track_svgs(dir: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), Error> {
+    let title = |what: &str| format!("{} (seed {}): {what}", sc.name, sc.seed);
+    let err: Vec<(f64, f64)> = tr.track.iter().map(|(t, e, _)| (*t, *e)).collect();
+    time_series_svg(&dir.join("tracking.svg"), &title("position error"), "error [m]", &[("robot".into(), err)])?;
+    let wheel = |k: usize| tr.track.iter().map(|(t, _, s)| (*t, s[k])).collect::<Vec<_>>();
+    time_series_svg(
+        &dir.join("slip.svg"),
+        &title("rim speed minus axle speed"),
+        "slip [m/s]",
+        &[("left wheel".into(), wheel(0)), ("right wheel".into(), wheel(1))],
+    )
+}
+
 /// Contact forces over time (thesis Figs. 3.13–3.17, bottom): each robot's force on the
 /// object, N, from the plant's contact forces in the frames.
 pub fn forces_svg(path: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), Error> {

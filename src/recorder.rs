@@ -28,6 +28,10 @@ pub struct Trajectories {
     /// Frames that carry contact forces: the frame's time and, per robot, the magnitude
     /// of its force on any object, N (team runs: what `forces.svg` plots).
     pub contact_forces: Vec<(f64, Vec<f64>)>,
+    /// Track runs, per frame from the reference's start: the time, the tracking robot's
+    /// distance from its reference point (m) and its wheels' longitudinal slip [left,
+    /// right] (m/s; what `tracking.svg` and `slip.svg` plot).
+    pub track: Vec<(f64, f64, [f64; 2])>,
 }
 
 /// The kinds of message on the bus, by key.
@@ -100,6 +104,8 @@ enum Decoded {
 }
 
 pub struct Recorder {
+    /// Track runs: the robot, the reference's start time and the reference.
+    track_reference: Option<(u32, f64, control::reference::Trajectory)>,
     w: mcap::Writer<BufWriter<File>>,
     root: String,
     schemas: HashMap<Kind, u16>,
@@ -144,7 +150,20 @@ impl Recorder {
         w.write_metadata(&mcap::records::Metadata { name: "scenario".into(), metadata: meta })?;
         let scene_schema = w.add_schema(scene::SCHEMA_NAME, "jsonschema", &serde_json::to_vec(&scene::schema())?)?;
         let scene = w.add_channel(scene_schema, scene::TOPIC, "json", &BTreeMap::new())?;
+        // A track run: the reference its robot follows, to plot its errors against.
+        let track_reference = match &scenario.task {
+            protocol::scenario::TaskSpec::Track(t) => {
+                let start = coordinator::track::path_start(t, scenario);
+                Some((t.robot, t.start_s, coordinator::track::reference(t, start, scenario.time.tick_s)))
+            }
+            _ => None,
+        };
+        let references = track_reference
+            .as_ref()
+            .map(|(_, _, tr)| vec![tr.points.iter().map(|p| [p.x, p.y]).collect()])
+            .unwrap_or_default();
         let mut r = Self {
+            track_reference,
             w,
             root: root.to_string(),
             schemas: HashMap::new(),
@@ -158,8 +177,9 @@ impl Recorder {
             trajectories: Trajectories {
                 robots: vec![Vec::new(); scenario.robots.len()],
                 objects: vec![Vec::new(); scenario.objects.len()],
-                references: Vec::new(),
+                references,
                 contact_forces: Vec::new(),
+                track: Vec::new(),
             },
             summary: None,
             stats: None,
@@ -317,6 +337,13 @@ impl Recorder {
                         }
                     }
                     self.trajectories.contact_forces.push((f.time_s, per_robot));
+                }
+                if let Some((robot, start_s, reference)) = &self.track_reference {
+                    if let (Some(r), true) = (f.robot(*robot), f.time_s >= *start_s) {
+                        let d = reference.at(f.time_s - start_s);
+                        let slip = r.wheels.map_or([0.0; 2], |w| w.longitudinal);
+                        self.trajectories.track.push((f.time_s, (r.pose.x - d.x).hypot(r.pose.y - d.y), slip));
+                    }
                 }
                 let s = scene::bodies(&self.scenario, &self.outlines, &f);
                 self.scene_out(t, &s)?;

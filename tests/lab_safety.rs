@@ -205,6 +205,7 @@ async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
                     robot: r,
                     left_rad_s: 2.0,
                     right_rad_s: 2.0,
+                    torque_nm: None,
                     beacon: None,
                     phase: None,
                     failure: None,

@@ -226,6 +226,7 @@ async fn only_agent_3_moves_robot_3() {
             robot,
             left_rad_s: left,
             right_rad_s: left,
+            torque_nm: None,
             beacon: None,
             phase: None,
             failure: None,

@@ -8,6 +8,7 @@ pub mod pose_filter;
 pub mod solo;
 pub mod supervisor;
 pub mod team;
+pub mod track;
 
 use coverage::{Coverage, SwarmStep};
 use goto::Goto;
@@ -24,6 +25,7 @@ pub struct Agent {
     coverage: Coverage,
     scenario: Scenario,
     solo: Option<solo::Solo>,
+    tracker: Option<track::Tracker>,
     /// Times planning and MPC solves when the shell turned it on.
     stopwatch: mechanics::timing::Stopwatch,
     /// The state and detail of the last status sent (see [`Agent::answer`]).
@@ -72,6 +74,7 @@ impl Agent {
             ),
             scenario: scenario.clone(),
             solo: None,
+            tracker: None,
             last_state: None,
             stopwatch: Default::default(),
         }
@@ -98,7 +101,11 @@ impl Agent {
     /// `step`'s status: it holds the planned path, and a status is sent only on a change
     /// or every few ticks, so the shell asks for it when it sends one.
     pub fn report(&self) -> Option<protocol::PushReport> {
-        self.solo.as_ref().map(|s| s.report.clone())
+        match (&self.solo, &self.tracker) {
+            (Some(s), _) => Some(s.report.clone()),
+            (None, Some(t)) => Some(t.report()),
+            _ => None,
+        }
     }
 
     /// One tick as it goes on the wire: [`Agent::step`]'s command, and its status when
@@ -115,7 +122,7 @@ impl Agent {
         let status = (Some((st.state, &st.detail)) != self.last_state.as_ref().map(|(s, d)| (*s, d))
             || cmd.seq.is_multiple_of(STATUS_EVERY))
         .then(|| {
-            if st.behaviour == Behaviour::Solo {
+            if matches!(st.behaviour, Behaviour::Solo | Behaviour::Track) {
                 st.report = self.report();
             }
             st.rejected_by_reason = rejects.by_reason();
@@ -140,7 +147,25 @@ impl Agent {
         let mut phase = None;
         let mut failure = None;
         let mut detail = None;
+        let mut torque = None;
         let (wheels, behaviour, state, distance) = match (&task.kind, me) {
+            (TaskKind::Track { robot, start, track }, Some(me)) if *robot == self.id => {
+                if self.tracker.is_none() {
+                    match track::Tracker::new(&self.scenario, track, *start, self.stopwatch) {
+                        Ok(t) => self.tracker = Some(t),
+                        Err(e) => detail = Some(truncated(&e, protocol::MAX_REASON_BYTES)),
+                    }
+                }
+                match self.tracker.as_mut() {
+                    Some(t) => {
+                        let out = t.step(me, &frame.objects, frame.time_s);
+                        torque = out.torque;
+                        (out.wheels, Behaviour::Track, out.state, Some(out.error))
+                    }
+                    None => ((0.0, 0.0), Behaviour::Track, AgentState::Failed, None),
+                }
+            }
+            (TaskKind::Track { .. }, Some(_)) => ((0.0, 0.0), Behaviour::Idle, AgentState::Idle, None),
             (TaskKind::Push { robot, object, target, tolerance_m, heading_tolerance_rad }, Some(_))
                 if *robot == self.id =>
             {
@@ -247,6 +272,7 @@ impl Agent {
             robot: self.id,
             left_rad_s: quantize(l, self.steps_per_rev),
             right_rad_s: quantize(r, self.steps_per_rev),
+            torque_nm: torque,
             beacon,
             phase,
             failure,

@@ -214,6 +214,7 @@ impl Bridge {
                     beacon: self.beacons[i],
                     phase: self.phases[i].0,
                     failure: self.phases[i].1.clone(),
+                    wheels: None,
                 })
             })
             .collect();

@@ -60,6 +60,7 @@ fn command(keys: &Keys, robot: u32, seq: u64, w: f64) -> (String, Vec<u8>) {
         robot,
         left_rad_s: w,
         right_rad_s: w,
+        torque_nm: None,
         beacon: None,
         phase: None,
         failure: None,

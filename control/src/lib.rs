@@ -10,5 +10,6 @@ pub mod discretize;
 pub mod dual_qp;
 pub mod error_model;
 pub mod ltv_mpc;
+pub mod nmpc;
 pub mod qp_pattern;
 pub mod reference;

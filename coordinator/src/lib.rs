@@ -12,6 +12,7 @@ mod swarm;
 mod team;
 #[cfg(test)]
 mod tests;
+pub mod track;
 
 use protocol::scenario::{MeanSource, Scenario, TaskSpec};
 use protocol::{
@@ -49,6 +50,8 @@ pub struct Coordinator {
     events: Vec<AgentEvent>,
     /// Team pushing: the configuration's verdict and what the push did so far.
     team: Option<team::TeamWatch>,
+    /// Trajectory tracking: the reference and the errors so far.
+    track: Option<track::TrackWatch>,
 }
 
 /// Ticks between two publications of an unchanged task (a heartbeat for agents that
@@ -72,7 +75,7 @@ impl Coordinator {
         let n = match &sc.task {
             TaskSpec::Goto { .. } => sc.robots.len(),
             TaskSpec::Swarm { targets, .. } => targets.len(),
-            TaskSpec::Push { .. } | TaskSpec::Team(_) => 1,
+            TaskSpec::Push { .. } | TaskSpec::Team(_) | TaskSpec::Track(_) => 1,
         };
         let mut c = Self {
             sc,
@@ -91,6 +94,7 @@ impl Coordinator {
             lost: BTreeSet::new(),
             events: Vec::new(),
             team: None,
+            track: None,
         };
         c.current = c.kind(0);
         if matches!(c.sc.task, TaskSpec::Team(_)) {
@@ -131,6 +135,7 @@ impl Coordinator {
                 params: *params,
             },
             TaskSpec::Team(_) => self.team_kind(),
+            TaskSpec::Track(t) => TaskKind::Track { robot: t.robot, start: self.track_start(), track: t.clone() },
             TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } => TaskKind::Push {
                 robot: *robot,
                 object: *object,
@@ -230,8 +235,13 @@ impl Coordinator {
     /// An agent's status: the pushing robot's report goes into the summary. Wall-clock
     /// figures only; completion is judged from the frames.
     fn status(&mut self, status: &AgentStatus) {
-        if let TaskSpec::Push { robot, .. } = &self.sc.task {
-            if status.robot == *robot && status.report.is_some() {
+        let reporter = match &self.sc.task {
+            TaskSpec::Push { robot, .. } => Some(*robot),
+            TaskSpec::Track(t) => Some(t.robot),
+            _ => None,
+        };
+        if let Some(robot) = reporter {
+            if status.robot == robot && status.report.is_some() {
                 self.report.clone_from(&status.report);
             }
         }
@@ -313,6 +323,7 @@ impl Coordinator {
             TaskSpec::Swarm { .. } => self.step_swarm(frame, out_of_time),
             TaskSpec::Push { .. } => self.step_push(frame, out_of_time),
             TaskSpec::Team(_) => self.step_team(frame, out_of_time),
+            TaskSpec::Track(_) => self.step_track(frame, out_of_time),
         }
     }
 

@@ -20,6 +20,7 @@ impl Coordinator {
                 targets.iter().map(|t| format!("object {object} -> ({:.3}, {:.3})", t[0], t[1])).collect()
             }
             TaskSpec::Team(t) => vec![format!("object {} along its trajectory", t.object)],
+            TaskSpec::Track(t) => vec![format!("robot {} along its path", t.robot)],
             TaskSpec::Push { object, target, .. } => {
                 vec![format!("object {object} -> ({:.3}, {:.3}, {:.3})", target[0], target[1], target[2])]
             }

@@ -201,6 +201,11 @@ impl Validate for WorldFrame {
             if r.failure.as_ref().is_some_and(|f| f.len() > MAX_REASON_BYTES) {
                 return Err(format!("robots[{i}].failure is longer than {MAX_REASON_BYTES} bytes"));
             }
+            if let Some(w) = &r.wheels {
+                if !w.longitudinal.iter().chain(&w.lateral).all(|v| v.is_finite()) {
+                    return Err(format!("robots[{i}].wheels: a slip that is not finite"));
+                }
+            }
         }
         for (i, c) in self.contacts.iter().enumerate() {
             if !c.force.iter().chain(&c.point).all(|v| v.is_finite() && v.abs() <= 1e6) {
@@ -220,6 +225,10 @@ impl Validate for WheelCommand {
         time(self.time_s)?;
         finite("left_rad_s", self.left_rad_s)?;
         finite("right_rad_s", self.right_rad_s)?;
+        if let Some([l, r]) = self.torque_nm {
+            finite("torque_nm[0]", l)?;
+            finite("torque_nm[1]", r)?;
+        }
         if let Some(b) = &self.beacon {
             beacon(&|| "beacon".into(), b)?;
         }
@@ -263,6 +272,15 @@ impl Validate for Task {
                     .chain(&c.normal)
                     .chain(std::iter::once(&c.angle))
                     .try_for_each(|v| finite("contacts", *v))?;
+            }
+        }
+        if let TaskKind::Track { start, track, .. } = &self.kind {
+            start.iter().try_for_each(|v| finite("start", *v))?;
+            track.check()?;
+            if let Some((f, v, _)) =
+                track.numbers().into_iter().find(|(_, v, pos)| if *pos { *v <= 0.0 } else { *v < 0.0 })
+            {
+                return Err(format!("{f} is out of range ({v})"));
             }
         }
         if let TaskKind::Push { target, tolerance_m, heading_tolerance_rad, .. } = &self.kind {
@@ -399,6 +417,7 @@ mod tests {
                 beacon: Some(Beacon { mean: [0.1, 0.2], degree: 3, covering: Some([0.05, 0.1, 0.5]) }),
                 phase: None,
                 failure: None,
+                wheels: Some(crate::WheelSlip { longitudinal: [0.02, -0.01], lateral: [0.0, 1e-4] }),
             }],
             objects: vec![ObjectState {
                 id: 0,
@@ -426,6 +445,7 @@ mod tests {
             robot: 4,
             left_rad_s: 1.25,
             right_rad_s: -6.0,
+            torque_nm: None,
             beacon: None,
             phase: Some(Phase::BackOff),
             failure: None,
@@ -501,6 +521,7 @@ mod tests {
             robot: 0,
             left_rad_s: f64::INFINITY,
             right_rad_s: 0.0,
+            torque_nm: None,
             beacon: None,
             phase: None,
             failure: None,

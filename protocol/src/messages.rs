@@ -99,6 +99,7 @@ pub enum Behaviour {
     Coverage,
     Solo,
     Team,
+    Track,
 }
 
 /// The state of an agent's behaviour. On the wire as snake_case strings.
@@ -181,12 +182,24 @@ pub struct RobotState {
     /// With phase `failed`: why, relayed likewise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,
+    /// Its wheels' slip, from a plant that models wheel dynamics (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheels: Option<WheelSlip>,
+}
+
+/// Each driven wheel's slip, [left, right] (thesis Figs. 2.12–2.13), m/s.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct WheelSlip {
+    /// The rim's speed minus the axle's speed along the heading at that wheel.
+    pub longitudinal: [f64; 2],
+    /// The tyre's contact velocity across the heading.
+    pub lateral: [f64; 2],
 }
 
 impl RobotState {
     /// Robot `id` standing at `pose`, with nothing to relay.
     pub fn at(id: u32, pose: Pose2) -> Self {
-        Self { id, pose, twist: Twist2::default(), beacon: None, phase: None, failure: None }
+        Self { id, pose, twist: Twist2::default(), beacon: None, phase: None, failure: None, wheels: None }
     }
 }
 
@@ -254,6 +267,11 @@ pub struct WheelCommand {
     pub left_rad_s: f64,
     /// Right wheel angular speed, rad/s.
     pub right_rad_s: f64,
+    /// Wheel torques [left, right], N m, for a robot with dynamics
+    /// ([`crate::scenario::Dynamics`]): when present they drive the wheels and the speeds
+    /// are ignored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_nm: Option<[f64; 2]>,
     /// A broadcast for the neighbours, relayed in the next frame (see [`RobotState`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beacon: Option<Beacon>,
@@ -335,6 +353,9 @@ pub enum TaskKind {
         #[serde(default)]
         gains: crate::scenario::ForceGains,
     },
+    /// Trajectory tracking (thesis §2.3.4): robot `robot` follows `track`'s path from
+    /// pose `start` (world).
+    Track { robot: u32, start: [f64; 3], track: crate::scenario::TrackSpec },
     /// The run is over: stop.
     Done,
 }

@@ -147,6 +147,29 @@ pub struct Metrics {
     pub tracking_rms_rad: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tracking_max_rad: Option<f64>,
+    /// Track (thesis §2.3.4; `tracking_*` above are then the robot's errors against its
+    /// reference): the wheels' longitudinal slip (rim speed minus the axle's speed at
+    /// the wheel) and lateral slip over the tracked ticks, RMS and max, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slip_longitudinal_rms_m_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slip_longitudinal_max_m_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slip_lateral_rms_m_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slip_lateral_max_m_s: Option<f64>,
+    /// Track with a pushed object: its lateral motion in the robot's frame from its start
+    /// offset (thesis Fig. 2.21), RMS and max, m; its centre's distance across its
+    /// reference (the robot's reference moved by the start's offset), RMS over the run and
+    /// at the end, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_lateral_rms_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_lateral_max_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_path_rms_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_final_path_error_m: Option<f64>,
     /// Team: the largest contact force of any robot over the push, N.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peak_contact_force_n: Option<f64>,

@@ -118,14 +118,25 @@ pub fn walls_and_obstacles(world: &mut PhysicsWorld, sc: &Scenario) {
 
 /// A robot: a tilt-locked floating cylinder (plus a flat bumper if the model has one).
 pub fn robot(world: &mut PhysicsWorld, m: &RobotModel, pose: [f64; 3]) -> RigidBodyHandle {
-    let rb = RigidBodyBuilder::dynamic()
+    let mut rb = RigidBodyBuilder::dynamic()
         .pose(yaw_pose(pose[0], pose[1], 0.0, pose[2]))
         .locked_axes(LockedAxes::TRANSLATION_LOCKED_Z | LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y)
         .gravity_scale(0.0)
         .can_sleep(false);
-    let h = world.bodies.insert(rb);
     let lift = 0.001; // clear of the floor: the tyre model carries the robot
     let body_h = m.height - lift;
+    // With dynamics the mass sits where the datasheet puts it (behind the axle, with its
+    // own inertia) and the colliders carry none.
+    let share = match &m.dynamics {
+        Some(d) => {
+            let back = d.body_mass * d.com_offset / m.mass;
+            let com = Vector::new(-back, 0.0, lift + body_h / 2.0);
+            rb = rb.additional_mass_properties(MassProperties::new(com, m.mass, Vector::new(1.0, 1.0, d.inertia)));
+            0.0
+        }
+        None => 1.0,
+    };
+    let h = world.bodies.insert(rb);
     let contact = |c: ColliderBuilder| {
         c.friction(m.contact_friction)
             .friction_combine_rule(CoefficientCombineRule::Min)
@@ -133,7 +144,7 @@ pub fn robot(world: &mut PhysicsWorld, m: &RobotModel, pose: [f64; 3]) -> RigidB
     };
     let mut bumper_mass = 0.0;
     if let Bumper::Flat { width, offset, thickness } = &m.bumper {
-        bumper_mass = 0.1 * m.mass;
+        bumper_mass = 0.1 * m.mass * share;
         let c = ColliderBuilder::cuboid(thickness / 2.0, width / 2.0, body_h / 2.0)
             .translation(Vector::new(offset - thickness / 2.0, 0.0, lift + body_h / 2.0))
             .mass(bumper_mass);
@@ -144,7 +155,7 @@ pub fn robot(world: &mut PhysicsWorld, m: &RobotModel, pose: [f64; 3]) -> RigidB
     // (cylinder contacts go through GJK/EPA, which let robots sink into wall corners).
     let body = ColliderBuilder::ball(m.body_radius)
         .translation(Vector::new(0.0, 0.0, lift + body_h / 2.0))
-        .mass(m.mass - bumper_mass);
+        .mass((m.mass - bumper_mass) * share);
     world.colliders.insert_with_parent(contact(body), h, &mut world.bodies);
     h
 }

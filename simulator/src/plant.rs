@@ -1,6 +1,7 @@
 //! The plant: one rapier world stepped in physics substeps inside each control tick.
 
 use crate::bodies::{self, GRAVITY};
+use crate::drive::{ContactVelocity, Drive, DriveParams, DrivenWheels};
 use crate::traction::{TyreParams, Wheel};
 use protocol::scenario::{ObjectSpec, Scenario};
 use protocol::{ObjectState, Pose2, RobotState, Twist2, WorldFrame};
@@ -15,6 +16,10 @@ struct RobotBody {
     /// This substep's tyre forces (world, N) and the velocity before it.
     traction: [f64; 2],
     v_before: [f64; 2],
+    /// A robot with dynamics: its wheels, and its centre of mass's last acceleration
+    /// (world), for the normal loads.
+    driven: DrivenWheels,
+    accel: [f64; 2],
 }
 
 /// Floor friction spread over an object's footprint (`Support::Distributed`): every
@@ -54,6 +59,8 @@ pub struct Plant {
     /// Test forces on objects, re-applied every substep.
     external: Vec<[f64; 2]>,
     tyre: TyreParams,
+    /// Torque-driven wheels when the robot model has dynamics.
+    drive: Option<DriveParams>,
     half_axle: f64,
     wheel_radius: f64,
     max_wheel: f64,
@@ -91,6 +98,8 @@ impl Plant {
                 cmd: [0.0; 2],
                 traction: [0.0; 2],
                 v_before: [0.0; 2],
+                driven: DrivenWheels::default(),
+                accel: [0.0; 2],
             })
             .collect();
         // Model mismatch: the plant's floor friction is off the nominal by a seeded factor.
@@ -125,6 +134,7 @@ impl Plant {
             supports,
             external: vec![[0.0; 2]; sc.objects.len()],
             tyre: TyreParams::new(m.mass, m.wheel_friction, GRAVITY, sc.time.physics_dt_s),
+            drive: m.dynamics.as_ref().map(|d| DriveParams::new(m, d, GRAVITY)),
             half_axle: m.axle_length / 2.0,
             wheel_radius: m.wheel_radius,
             max_wheel: m.max_wheel_rad_s(),
@@ -151,6 +161,21 @@ impl Plant {
         if let Some(r) = self.robots.get_mut(robot as usize) {
             if left.is_finite() && right.is_finite() {
                 r.cmd = [left.clamp(-self.max_wheel, self.max_wheel), right.clamp(-self.max_wheel, self.max_wheel)];
+                r.driven.drive = Drive::Speed(r.cmd);
+            }
+        }
+    }
+
+    /// Sets a robot with dynamics' wheel torques (N m, clamped to its motors' limit in
+    /// the drive). A robot without dynamics ignores torques and holds still.
+    pub fn set_torque(&mut self, robot: u32, left: f64, right: f64) {
+        if self.drive.is_none() {
+            self.hold(robot);
+            return;
+        }
+        if let Some(r) = self.robots.get_mut(robot as usize) {
+            if left.is_finite() && right.is_finite() {
+                r.driven.drive = Drive::Torque([left, right]);
             }
         }
     }
@@ -168,6 +193,7 @@ impl Plant {
             self.apply_support_friction();
             self.world.step();
             self.accrue_contacts();
+            self.measure_accelerations();
         }
         self.tick += 1;
         let n_obj = self.objects.len();
@@ -242,7 +268,17 @@ impl Plant {
         &self.contacts
     }
 
+    fn measure_accelerations(&mut self) {
+        for r in &mut self.robots {
+            let v = self.world.bodies[r.handle].linvel();
+            r.accel = [(v.x - r.v_before[0]) / self.dt, (v.y - r.v_before[1]) / self.dt];
+        }
+    }
+
     fn apply_traction(&mut self) {
+        if let Some(p) = self.drive {
+            return self.apply_drive(&p);
+        }
         for r in &mut self.robots {
             let rb = &mut self.world.bodies[r.handle];
             rb.reset_forces(false);
@@ -263,6 +299,35 @@ impl Plant {
                 let f = r.wheels[k].force(slip, &self.tyre, self.dt);
                 r.traction = [r.traction[0] + f[0], r.traction[1] + f[1]];
                 rb.add_force_at_point(Vector::new(f[0], f[1], 0.0), at, true);
+            }
+        }
+    }
+
+    /// Torque-driven wheels ([`crate::drive`]): normal loads from the last substep's
+    /// acceleration, each tyre's force at its contact under the axle.
+    fn apply_drive(&mut self, p: &DriveParams) {
+        for r in &mut self.robots {
+            let rb = &mut self.world.bodies[r.handle];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            let pos = rb.translation();
+            let (s, c) = bodies::yaw(rb.rotation()).sin_cos();
+            let v = rb.linvel();
+            r.v_before = [v.x, v.y];
+            let a_body = [c * r.accel[0] + s * r.accel[1], -s * r.accel[0] + c * r.accel[1]];
+            let loads = p.loads(a_body[0], a_body[1]);
+            let at: [Vector; 2] = [1.0f64, -1.0]
+                .map(|side| Vector::new(pos.x - s * side * p.half_axle, pos.y + c * side * p.half_axle, 0.0));
+            let contact = at.map(|pt| {
+                let u = rb.velocity_at_point(pt);
+                ContactVelocity { along: c * u.x + s * u.y, across: -s * u.x + c * u.y }
+            });
+            let f = r.driven.step(p, contact, loads, self.dt);
+            r.traction = [0.0; 2];
+            for k in 0..2 {
+                let world = [c * f[k][0] - s * f[k][1], s * f[k][0] + c * f[k][1]];
+                r.traction = [r.traction[0] + world[0], r.traction[1] + world[1]];
+                rb.add_force_at_point(Vector::new(world[0], world[1], 0.0), at[k], true);
             }
         }
     }
@@ -312,8 +377,16 @@ impl Plant {
                 .iter()
                 .enumerate()
                 .map(|(i, r)| {
-                    let (pose, twist) = self.state(r.handle);
-                    RobotState { twist, ..RobotState::at(i as u32, pose) }
+                    let (pose, mut twist) = self.state(r.handle);
+                    let mut wheels = None;
+                    if self.drive.is_some() {
+                        // The axle's midpoint (the body's origin), not the centre of mass.
+                        let rb = &self.world.bodies[r.handle];
+                        let v = rb.velocity_at_point(rb.translation());
+                        (twist.vx, twist.vy) = (v.x, v.y);
+                        wheels = Some(r.driven.slip);
+                    }
+                    RobotState { twist, wheels, ..RobotState::at(i as u32, pose) }
                 })
                 .collect(),
             objects: self

@@ -31,6 +31,7 @@
 //! simulator waits for the fresh agent ([`Simulator::awaiting`]), so crash runs are as
 //! deterministic as clean ones.
 
+use crate::drive::Drive;
 use crate::lockstep::{Gate, Lockstep};
 use crate::{Mocap, Plant};
 use protocol::keys::Keys;
@@ -50,8 +51,8 @@ enum Slot {
     Keep,
     /// The command was lost on the way: keep the last one.
     Dropped,
-    /// Left and right wheel speeds, rad/s.
-    Wheels([f64; 2]),
+    /// What drives the wheels: speeds, or a robot with dynamics' torques.
+    Wheels(Drive),
 }
 
 /// The simulator of one run.
@@ -65,7 +66,7 @@ pub struct Simulator {
     /// This tick's command per robot (lockstep), or the newest one (real time).
     cmds: Vec<Slot>,
     /// The wheel speeds each robot runs now (what a lost command leaves it on).
-    applied: Vec<Option<[f64; 2]>>,
+    applied: Vec<Option<Drive>>,
     /// Commands on their way, oldest first (`faults.command_delay_ticks`).
     delayed: VecDeque<Vec<Slot>>,
     /// Real time: the newest tick each robot answered.
@@ -159,7 +160,10 @@ impl Simulator {
         if self.faults.drops_command(self.seed, c.robot, c.seq) {
             self.cmds[r] = Slot::Dropped;
         } else {
-            self.cmds[r] = Slot::Wheels([c.left_rad_s, c.right_rad_s]);
+            self.cmds[r] = Slot::Wheels(match c.torque_nm {
+                Some(t) => Drive::Torque(t),
+                None => Drive::Speed([c.left_rad_s, c.right_rad_s]),
+            });
             self.beacons[r] = c.beacon;
             self.phases[r] = (c.phase, c.failure);
         }
@@ -351,7 +355,8 @@ impl Simulator {
                 Slot::Wheels(w) => Some(*w),
             };
             match wheels {
-                Some([l, rr]) => self.plant.set_command(r as u32, l, rr),
+                Some(Drive::Speed([l, rr])) => self.plant.set_command(r as u32, l, rr),
+                Some(Drive::Torque([l, rr])) => self.plant.set_torque(r as u32, l, rr),
                 None => self.plant.hold(r as u32),
             }
             self.applied[r] = wheels;

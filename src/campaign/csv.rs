@@ -37,6 +37,22 @@ const TEAM_COLUMNS: [(&str, &str); 15] = [
     ("qp_residual_max_n", "qp_residual_max_n"),
 ];
 
+/// Trajectory tracking (thesis §2.3.4): the robot's errors and its wheels' slip.
+const TRACK_COLUMNS: [&str; 12] = [
+    "tracking_rms_m",
+    "tracking_max_m",
+    "tracking_rms_rad",
+    "tracking_max_rad",
+    "slip_longitudinal_rms_m_s",
+    "slip_longitudinal_max_m_s",
+    "slip_lateral_rms_m_s",
+    "slip_lateral_max_m_s",
+    "object_lateral_rms_m",
+    "object_lateral_max_m",
+    "object_path_rms_m",
+    "object_final_path_error_m",
+];
+
 const CONSENSUS_COLUMNS: [&str; 3] = ["consensus_error_mean_m", "consensus_error_p99_m", "consensus_error_max_m"];
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -62,9 +78,17 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
         rows.iter().filter_map(|r| r.outcome.as_ref().ok()).map(|o| o.summary.targets.len()).max().unwrap_or(0);
     let variants = rows.iter().any(|r| r.scenario.contains('+'));
     let team = rows.iter().any(|r| r.outcome.as_ref().is_ok_and(|o| metric(o, "compatible").is_some()));
+    let track = rows.iter().any(|r| {
+        r.outcome.as_ref().is_ok_and(|o| metric(o, "tracking_rms_m").is_some() && metric(o, "compatible").is_none())
+    });
     let mut s = String::from("scenario,seed,success,reason,sim_time_s,total_time_s,delta_s");
     if variants {
         s += ",baseline_time_s,time_ratio";
+    }
+    if track {
+        for c in TRACK_COLUMNS {
+            let _ = write!(s, ",{c}");
+        }
     }
     if team {
         for (c, _) in TEAM_COLUMNS {
@@ -98,6 +122,11 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
                     let ratio = base.zip(metric(o, "total_time_s")).map(|(b, t)| t / b);
                     let _ = write!(s, ",{},{}", opt(base, 3), opt(ratio, 3));
                 }
+                if track {
+                    for k in TRACK_COLUMNS {
+                        let _ = write!(s, ",{}", opt(metric(o, k), 6));
+                    }
+                }
                 if team {
                     for (c, k) in TEAM_COLUMNS {
                         let v = metric(o, k);
@@ -122,6 +151,9 @@ pub(super) fn results(path: &Path, rows: &[Row]) -> Result<(), String> {
                 let _ = write!(s, "{},{},false,\"error: {}\",,,", r.scenario, r.seed, e.replace('"', "'"));
                 if variants {
                     s += ",,";
+                }
+                if track {
+                    s += &",".repeat(TRACK_COLUMNS.len());
                 }
                 if team {
                     s += &",".repeat(TEAM_COLUMNS.len());

@@ -37,6 +37,9 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     let json = serde_json::to_string_pretty(&summary).map_err(other("summary"))?;
     std::fs::write(out.join("summary.json"), json).map_err(other("cannot write summary.json"))?;
     crate::plot::trajectories_svg(&out.join("trajectories.svg"), sc, &trajectories).map_err(other("plot"))?;
+    if !trajectories.track.is_empty() {
+        crate::plot::track_svgs(out, sc, &trajectories).map_err(other("plot"))?;
+    }
     if !trajectories.contact_forces.is_empty() {
         crate::plot::forces_svg(&out.join("forces.svg"), sc, &trajectories).map_err(other("plot"))?;
     }

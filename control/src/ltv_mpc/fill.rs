@@ -112,6 +112,35 @@ impl LtvMpc {
                 }
             }
         }
+        // (2.53) (contact-force mode): the rigid twist minus D f_c within ± the slack.
+        if self.p.contact_forces {
+            let rows = self.force.map(|fc| fc.rows());
+            for i in 0..h {
+                let (se, sf) = (self.slots.force_e[i], self.slots.force_f[i]);
+                let row = r.force + 6 * i;
+                match &rows {
+                    Some(fr) => {
+                        let rf = &self.refs[i + 1];
+                        for c in 0..3 {
+                            let rigid = fr.a_v[c] * rf.v + fr.a_w[c] * rf.omega;
+                            for (k, sign) in [(0usize, 1.0f64), (1, -1.0)] {
+                                let q = 2 * c + k;
+                                self.a.set(se[2 * q], sign * fr.a_v[c]);
+                                self.a.set(se[2 * q + 1], sign * fr.a_w[c]);
+                                for m in 0..4 {
+                                    self.a.set(sf[4 * q + m], -sign * fr.d[c][m]);
+                                }
+                                self.b[row + q] = -sign * rigid;
+                            }
+                        }
+                    }
+                    None => {
+                        se.iter().chain(sf.iter()).for_each(|&s| self.a.set(s, 0.0));
+                        (0..6).for_each(|q| self.b[row + q] = 1.0);
+                    }
+                }
+            }
+        }
         // Δu of the first step is measured from the previous input.
         for k in 0..2 {
             self.q[u_col(0, k)] = -2.0 * self.p.r_du[k] * self.u_prev[k];

@@ -12,6 +12,7 @@
 //! still acts, violating the constraints as little as it can.
 
 mod fill;
+pub mod forces;
 
 use crate::discretize::{discretize, Step};
 use crate::error_model::{error, integrate, Error, Input, RefPoint, State};
@@ -49,6 +50,12 @@ pub struct MpcParams {
     pub slack_weight: f64,
     /// Which solver takes the QP.
     pub solver: QpSolver,
+    /// Hold the contact forces in the decision variable (thesis §2.4.6, [`forces`]):
+    /// the pushing constraint is then (2.53), set by [`LtvMpc::set_force_constraint`].
+    /// clarabel only.
+    pub contact_forces: bool,
+    /// R_u's weight on each contact force (the thesis's 0.001), per N².
+    pub r_force: f64,
 }
 
 /// The QP solver of a step: the same problem either way.
@@ -78,6 +85,8 @@ impl Default for MpcParams {
             max_obstacles: 6,
             slack_weight: 1e6,
             solver: QpSolver::Clarabel,
+            contact_forces: false,
+            r_force: 0.001,
         }
     }
 }
@@ -128,6 +137,9 @@ struct Slots {
     push: Vec<[usize; 4]>,
     /// Obstacle rows: coefficients of e_x, e_y per step and obstacle.
     obs: Vec<[usize; 2]>,
+    /// (2.53) rows per step: coefficients of (e_v, e_ω) in its six rows, and of f_c.
+    force_e: Vec<[usize; 12]>,
+    force_f: Vec<[usize; 24]>,
 }
 
 /// Row offsets of the constraint blocks.
@@ -139,6 +151,9 @@ pub(crate) struct Rows {
     push: usize,
     obs: usize,
     slack: usize,
+    /// (2.53)'s six rows per step and f_c ≥ 0 (contact-force mode; empty otherwise).
+    force: usize,
+    force_pos: usize,
     pub(crate) total: usize,
 }
 
@@ -165,6 +180,10 @@ pub struct LtvMpc {
     nearest: Vec<(f64, usize)>,
     /// Times the solve when the shell turned it on.
     stopwatch: mechanics::timing::Stopwatch,
+    /// The contact-force constraint of the coming steps (contact-force mode), and the
+    /// last solution's first forces.
+    force: Option<forces::ForceConstraint>,
+    last_forces: Option<[f64; 4]>,
 }
 
 /// Signs (s_v, s_ω) of the four rows ±v ± ω L/2 ≤ v_max that bound both wheels' speeds.
@@ -177,6 +196,10 @@ pub(crate) fn u_col(i: usize, k: usize) -> usize {
 fn e_col(p: usize, j: usize, k: usize) -> usize {
     2 * p + 5 * (j - 1) + k // j = 1..=p
 }
+/// f_c of step i (after the slacks: the condensed solver's layout is unchanged).
+fn f_col(p: usize, i: usize, m: usize) -> usize {
+    7 * p + 2 + 4 * i + m
+}
 
 impl LtvMpc {
     /// Times each QP solve (`MpcOutput::solve_time_s`) with the shell's clock; without
@@ -187,22 +210,44 @@ impl LtvMpc {
 
     pub fn new(p: MpcParams) -> Self {
         assert!(p.horizon >= 2 && p.ts > 0.0);
+        assert!(!(p.contact_forces && p.solver == QpSolver::Condensed), "the contact-force MPC runs on clarabel");
         let h = p.horizon;
-        let n = 7 * h + 2;
+        let nf = if p.contact_forces { 4 * h } else { 0 };
+        let n = 7 * h + 2 + nf;
         let (s_push, s_obs) = (7 * h, 7 * h + 1);
         let m_obs = p.max_obstacles;
-        let mut r = Rows { dynamics: 0, input: 5 * h, rate: 0, wheel: 0, push: 0, obs: 0, slack: 0, total: 0 };
+        let mut r = Rows {
+            dynamics: 0,
+            input: 5 * h,
+            rate: 0,
+            wheel: 0,
+            push: 0,
+            obs: 0,
+            slack: 0,
+            force: 0,
+            force_pos: 0,
+            total: 0,
+        };
         r.rate = r.input + 4 * h;
         r.wheel = r.rate + 4 * h;
         r.push = r.wheel + 4 * h;
         r.obs = r.push + 2 * h;
         r.slack = r.obs + m_obs * h;
-        r.total = r.slack + 2;
+        r.force = r.slack + 2;
+        r.force_pos = r.force + if p.contact_forces { 6 * h } else { 0 };
+        r.total = r.force_pos + nf;
 
         // Constraint matrix pattern.
         let mut pat = Pattern::new(r.total, n);
         let mut fixed: Vec<(usize, f64)> = Vec::new();
-        let mut slots = Slots { a: Vec::new(), b: Vec::new(), push: Vec::new(), obs: Vec::new() };
+        let mut slots = Slots {
+            a: Vec::new(),
+            b: Vec::new(),
+            push: Vec::new(),
+            obs: Vec::new(),
+            force_e: Vec::new(),
+            force_f: Vec::new(),
+        };
         for i in 0..h {
             let row = r.dynamics + 5 * i;
             for k in 0..5 {
@@ -250,6 +295,20 @@ impl LtvMpc {
         }
         fixed.push((pat.add(r.slack, s_push), -1.0));
         fixed.push((pat.add(r.slack + 1, s_obs), -1.0));
+        if p.contact_forces {
+            for i in 0..h {
+                let row = r.force + 6 * i;
+                // (2.53) on the velocities after u_i (e_{i+1}) and f_c of step i.
+                slots.force_e.push(std::array::from_fn(|q| pat.add(row + q / 2, e_col(h, i + 1, 3 + q % 2))));
+                slots.force_f.push(std::array::from_fn(|q| pat.add(row + q / 4, f_col(h, i, q % 4))));
+                for k in 0..6 {
+                    fixed.push((pat.add(row + k, s_push), -1.0));
+                }
+                for m in 0..4 {
+                    fixed.push((pat.add(r.force_pos + 4 * i + m, f_col(h, i, m)), -1.0));
+                }
+            }
+        }
         let mut a = pat.compile();
         for (slot, v) in fixed {
             a.set(slot, v);
@@ -275,6 +334,9 @@ impl LtvMpc {
         }
         pvals.push((ppat.add(s_push, s_push), 1e-6));
         pvals.push((ppat.add(s_obs, s_obs), 1e-6));
+        for c in 7 * h + 2..n {
+            pvals.push((ppat.add(c, c), 2.0 * p.r_force));
+        }
         let mut pm = ppat.compile();
         for (slot, v) in pvals {
             pm.set(slot, v);
@@ -298,6 +360,8 @@ impl LtvMpc {
             steps: vec![Step::default(); h],
             nearest: Vec::with_capacity(64),
             stopwatch: mechanics::timing::Stopwatch::default(),
+            force: None,
+            last_forces: None,
             p,
             solver,
             a,
@@ -310,6 +374,17 @@ impl LtvMpc {
 
     pub fn params(&self) -> &MpcParams {
         &self.p
+    }
+
+    /// The contact-force constraint (2.53) for the coming steps (contact-force mode);
+    /// `None` while not pushing.
+    pub fn set_force_constraint(&mut self, fc: Option<forces::ForceConstraint>) {
+        self.force = fc;
+    }
+
+    /// The contact forces f_c of the last solution's first step (contact-force mode), N.
+    pub fn planned_forces(&self) -> Option<[f64; 4]> {
+        self.last_forces
     }
 
     /// Forget the previous plan (a new trajectory, or the robot was stopped).
@@ -393,6 +468,8 @@ impl LtvMpc {
             ]
         };
         self.u_prev = u0;
+        self.last_forces = (solved && self.p.contact_forces && self.force.is_some())
+            .then(|| std::array::from_fn(|m| sol_x[f_col(h, 0, m)]));
         let slack = if solved { sol_x[7 * h].max(sol_x[7 * h + 1]).max(0.0) } else { 0.0 };
         MpcOutput {
             v: state[3] + ts * u0[0],

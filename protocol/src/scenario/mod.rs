@@ -15,11 +15,13 @@ mod resolve;
 pub mod schema;
 mod source;
 pub mod team;
+pub mod track;
 
 pub use faults::*;
 pub use raw::file_schema;
 pub use schema::*;
 pub use team::{ForceGains, HeadingSpec, Procedure, TeamSpec, TrajectorySpec};
+pub use track::{Piece, TrackSpec};
 
 use mechanics::geometry as geo;
 use mechanics::P2;

@@ -141,6 +141,8 @@ pub enum RawTask {
         #[serde(default = "default_push_heading_tolerance")]
         heading_tolerance_rad: f64,
     },
+    /// Trajectory tracking (thesis §2.3.4): see [`super::track`].
+    Track(super::track::TrackSpec),
     /// Team pushing (thesis ch. 3): `robots` robots at contacts on object `object` (polar
     /// angles about its centre, rad; drawn at random by the seed when left out), placed
     /// there by the loader, push it along `trajectory`.
@@ -236,6 +238,7 @@ impl RawTask {
                     gains,
                 })
             }
+            RawTask::Track(t) => TaskSpec::Track(t),
             RawTask::Push { robot, object, target, tolerance_m, heading_tolerance_rad } => {
                 TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad }
             }

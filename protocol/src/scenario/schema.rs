@@ -187,6 +187,54 @@ pub struct RobotModel {
     /// Friction between the robot's body or bumper and what it touches.
     pub contact_friction: f64,
     pub bumper: Bumper,
+    /// Rigid-body dynamics with torque-driven wheels (thesis §2.3.1, the Pioneer 3-DX).
+    /// Absent: the wheels follow their commanded speeds up to the tyres' grip (e-puck).
+    pub dynamics: Option<Dynamics>,
+}
+
+/// A differential drive with dynamics, thesis (2.13) and §2.3.4: torque on each wheel,
+/// the floor's force on each tyre bounded by μ_w times that wheel's normal load (from
+/// the body's weight and accelerations on three supports: two wheels and a caster).
+/// The robot's `mass` is m_r, `wheel_radius` r, `axle_length` 2l.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dynamics {
+    /// m_c: the body without the wheels, kg.
+    pub body_mass: f64,
+    /// I_r: the robot's moment of inertia about the vertical through its centre of mass,
+    /// kg m² (the datasheet's 0.1307 is smaller than m_c d², so it cannot be about the
+    /// axle).
+    pub inertia: f64,
+    /// I_w: a wheel's moment of inertia about its axle, kg m².
+    pub wheel_inertia: f64,
+    /// d: the centre of mass behind the axle, m.
+    pub com_offset: f64,
+    /// h: the centre of mass above the floor, m.
+    pub com_height: f64,
+    /// The caster's contact behind the axle, m.
+    pub caster_offset: f64,
+    /// The motors' largest torque per wheel, N m.
+    pub max_torque: f64,
+    /// Gain of the motor controller's wheel-speed loop, used when a command carries
+    /// speeds instead of torques (N m per rad/s).
+    pub speed_gain: f64,
+}
+
+impl Default for Dynamics {
+    /// The Pioneer 3-DX of thesis §2.3.4 (m_c, I_r, I_w, d); the caster's offset, the
+    /// torque limit and the speed loop's gain are not in the thesis (estimates).
+    fn default() -> Self {
+        Self {
+            body_mass: 16.0,
+            inertia: 0.1307,
+            wheel_inertia: 0.0051,
+            com_offset: 0.15,
+            com_height: 0.12,
+            caster_offset: 0.2,
+            max_torque: 4.0,
+            speed_gain: 2.0,
+        }
+    }
 }
 
 impl Default for RobotModel {
@@ -203,6 +251,7 @@ impl Default for RobotModel {
             wheel_friction: 0.8,
             contact_friction: 0.3,
             bumper: Bumper::Round,
+            dynamics: None,
         }
     }
 }
@@ -377,6 +426,8 @@ pub enum TaskSpec {
     },
     /// Team pushing (thesis ch. 3): see [`super::team`].
     Team(super::team::TeamSpec),
+    /// Trajectory tracking by a robot with dynamics (thesis §2.3.4): see [`super::track`].
+    Track(super::track::TrackSpec),
 }
 
 /// Who estimates the swarm mean p̄.
@@ -492,6 +543,76 @@ impl Default for PushParams {
 pub struct ControllerSpec {
     pub goto: GotoParams,
     pub push: PushParams,
+    pub track: TrackParams,
+}
+
+/// The track behaviour's controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackController {
+    /// The NMPC with wheel-slip avoidance (thesis §2.3), commanding torques: needs
+    /// `robot_model.dynamics`.
+    #[default]
+    Nmpc,
+    /// The LTV MPC of §2.4 (accelerations in, wheel speeds out), with the pushing
+    /// constraint `contact`.
+    LtvMpc,
+}
+
+/// The LTV MPC's pushing constraint in a track task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactModel {
+    /// None: the robot just tracks its path.
+    #[default]
+    None,
+    /// The contact forces in the decision variable and the rigid-contact condition
+    /// (2.50)–(2.53), §2.4.6.
+    Forces,
+    /// The linear curvature constraint (2.57), §2.4.7.
+    Curvature,
+}
+
+/// Parameters of the track behaviour (thesis §2.3.2 and §2.4; defaults §2.3.4's NMPC).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackParams {
+    pub controller: TrackController,
+    /// `ltv_mpc` only.
+    pub contact: ContactModel,
+    /// Impose the wheel-slip constraints (2.31)–(2.33).
+    pub slip_constraint: bool,
+    /// The wheels' friction the controller assumes (case study III: 0.7 against a
+    /// floor that gives less); absent: `robot_model.wheel_friction`.
+    pub model_wheel_friction: Option<f64>,
+    /// N and M (M: the NMPC's control horizon).
+    pub horizon: usize,
+    pub control_horizon: usize,
+    /// Q's diagonal, and P = terminal_scale · Q; absent: the controller's thesis values
+    /// (NMPC §2.3.4: diag(2.5, 5, 0.25, 0.05, 0.05), 4; LTV MPC §2.4.6: diag(15, 20, 5,
+    /// 1, 1), 50).
+    pub q: Option<[f64; 5]>,
+    pub terminal_scale: Option<f64>,
+    /// x_lim = y_lim, m, and Ω_lim, rad/s (2.19).
+    pub position_limit_m: f64,
+    pub wheel_speed_max_rad_s: f64,
+}
+
+impl Default for TrackParams {
+    fn default() -> Self {
+        Self {
+            controller: TrackController::Nmpc,
+            contact: ContactModel::None,
+            slip_constraint: true,
+            model_wheel_friction: None,
+            horizon: 15,
+            control_horizon: 6,
+            q: None,
+            terminal_scale: None,
+            position_limit_m: 10.0,
+            wheel_speed_max_rad_s: 4.0 * std::f64::consts::PI,
+        }
+    }
 }
 
 /// Measurement noise and latency of the motion-capture stand-in.

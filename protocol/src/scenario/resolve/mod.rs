@@ -151,6 +151,29 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
             );
         }
     }
+    if let TaskSpec::Track(t) = &task {
+        let tc = &controller.track;
+        if tc.contact != ContactModel::None && t.object.is_none() {
+            return cx.err(
+                csp,
+                "controller.track.contact",
+                "a pushing constraint needs task.object, the pushed object",
+            );
+        }
+        if tc.controller == TrackController::Nmpc && model.dynamics.is_none() {
+            return cx.err(
+                csp,
+                "controller.track.controller",
+                "\"nmpc\" commands torques: it needs robot_model.dynamics (or take \"ltv_mpc\")",
+            );
+        }
+        if tc.contact != ContactModel::None && !matches!(model.bumper, Bumper::Flat { .. }) {
+            return cx.err(csp, "controller.track.contact", "a pushing constraint needs a flat bumper");
+        }
+        if tc.contact != ContactModel::None && tc.controller != TrackController::LtvMpc {
+            return cx.err(csp, "controller.track.contact", "is the LTV MPC's: set controller = \"ltv_mpc\"");
+        }
+    }
     let noise = noise(cx, raw.noise)?;
     let faults = super::faults::check(cx, raw.faults, robots.len())?;
     Ok(Scenario {

@@ -80,6 +80,42 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
             }
         }
         TaskSpec::Push { .. } => {} // checked below
+        TaskSpec::Track(t) => {
+            for (f, v, pos) in t.numbers() {
+                if pos {
+                    positive(cx, &tsp, &f, v)?;
+                } else {
+                    non_negative(cx, &tsp, &f, v)?;
+                }
+            }
+            if let Err(e) = t.check() {
+                return cx.err(Some(tsp), "task.path", e);
+            }
+            if t.robot as usize >= robots.len() {
+                return cx.err(
+                    Some(tsp),
+                    "task.robot",
+                    format!("there is no robot {} ({} robots)", t.robot, robots.len()),
+                );
+            }
+            if let Some(o) = t.object {
+                if o as usize >= objects.len() {
+                    return cx.err(
+                        Some(tsp),
+                        "task.object",
+                        format!("there is no object {o} ({} objects)", objects.len()),
+                    );
+                }
+            }
+            let end = t.start_s + t.length_m() / t.speed_m_s;
+            if end > w.time_limit_s {
+                return cx.err(
+                    Some(tsp),
+                    "task.speed_m_s",
+                    format!("the path takes until at least {end:.1} s, after time.limit_s = {} s", w.time_limit_s),
+                );
+            }
+        }
         TaskSpec::Team(t) => {
             non_negative(cx, &tsp, "task.start_s", t.start_s)?;
             let g = &t.gains;
@@ -155,6 +191,24 @@ pub(super) fn controller(cx: &Ctx, c: Option<Spanned<ControllerSpec>>) -> Result
     if pp.mpc_horizon < 2 {
         return cx.err(Some(csp), "controller.push.mpc_horizon", "must be at least 2");
     }
+    let tp = &controller.track;
+    if let Some(mu) = tp.model_wheel_friction {
+        positive(cx, &csp, "controller.track.model_wheel_friction", mu)?;
+    }
+    if !(2..=100).contains(&tp.horizon) {
+        return cx.err(Some(csp), "controller.track.horizon", "must be in [2, 100]");
+    }
+    if tp.control_horizon < 1 || tp.control_horizon > tp.horizon {
+        return cx.err(Some(csp), "controller.track.control_horizon", "must be in [1, horizon]");
+    }
+    for (i, q) in tp.q.iter().flatten().enumerate() {
+        non_negative(cx, &csp, &format!("controller.track.q[{i}]"), *q)?;
+    }
+    if let Some(t) = tp.terminal_scale {
+        non_negative(cx, &csp, "controller.track.terminal_scale", t)?;
+    }
+    positive(cx, &csp, "controller.track.position_limit_m", tp.position_limit_m)?;
+    positive(cx, &csp, "controller.track.wheel_speed_max_rad_s", tp.wheel_speed_max_rad_s)?;
     Ok(controller)
 }
 

@@ -79,6 +79,34 @@ pub(super) fn robot_model(cx: &Ctx, m: Option<Spanned<RobotModel>>) -> Result<Ro
         positive(cx, &msp, "robot_model.bumper.offset", *offset)?;
         positive(cx, &msp, "robot_model.bumper.thickness", *thickness)?;
     }
+    if let Some(d) = &model.dynamics {
+        for (f, v) in [
+            ("robot_model.dynamics.body_mass", d.body_mass),
+            ("robot_model.dynamics.inertia", d.inertia),
+            ("robot_model.dynamics.wheel_inertia", d.wheel_inertia),
+            ("robot_model.dynamics.com_height", d.com_height),
+            ("robot_model.dynamics.caster_offset", d.caster_offset),
+            ("robot_model.dynamics.max_torque", d.max_torque),
+            ("robot_model.dynamics.speed_gain", d.speed_gain),
+        ] {
+            positive(cx, &msp, f, v)?;
+        }
+        non_negative(cx, &msp, "robot_model.dynamics.com_offset", d.com_offset)?;
+        if d.body_mass >= model.mass {
+            return cx.err(
+                Some(msp.clone()),
+                "robot_model.dynamics.body_mass",
+                "must be below robot_model.mass (the wheels weigh something)",
+            );
+        }
+        if d.com_offset >= d.caster_offset {
+            return cx.err(
+                Some(msp.clone()),
+                "robot_model.dynamics.com_offset",
+                "must be below caster_offset (the robot would tip back)",
+            );
+        }
+    }
 
     Ok(model)
 }
