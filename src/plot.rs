@@ -163,13 +163,23 @@ pub fn time_series_svg(
 }
 
 /// A track run's figures: the tracking error over time (thesis Figs. 2.10, 2.14, 2.16) in
-/// `tracking.svg`, and each wheel's longitudinal slip (Figs. 2.12–2.13, 2.15, 2.17) in
-/// `slip.svg`.
+/// `tracking.svg`, each wheel's longitudinal slip (Figs. 2.12–2.13, 2.15, 2.17) in
+/// `slip.svg`, and with a pushed object its centre across the robot's heading (Fig. 2.21)
+/// in `object.svg`.
 pub fn track_svgs(dir: &Path, sc: &Scenario, tr: &Trajectories) -> Result<(), Error> {
     let title = |what: &str| format!("{} (seed {}): {what}", sc.name, sc.seed);
-    let err: Vec<(f64, f64)> = tr.track.iter().map(|(t, e, _)| (*t, *e)).collect();
+    let err: Vec<(f64, f64)> = tr.track.iter().map(|s| (s.t, s.error)).collect();
     time_series_svg(&dir.join("tracking.svg"), &title("position error"), "error [m]", &[("robot".into(), err)])?;
-    let wheel = |k: usize| tr.track.iter().map(|(t, _, s)| (*t, s[k])).collect::<Vec<_>>();
+    let object: Vec<(f64, f64)> = tr.track.iter().filter_map(|s| s.object_y.map(|y| (s.t, y))).collect();
+    if !object.is_empty() {
+        time_series_svg(
+            &dir.join("object.svg"),
+            &title("object across the robot's heading"),
+            "y in the robot's frame [m]",
+            &[("object".into(), object)],
+        )?;
+    }
+    let wheel = |k: usize| tr.track.iter().map(|s| (s.t, s.slip[k])).collect::<Vec<_>>();
     time_series_svg(
         &dir.join("slip.svg"),
         &title("rim speed minus axle speed"),

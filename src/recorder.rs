@@ -28,10 +28,22 @@ pub struct Trajectories {
     /// Frames that carry contact forces: the frame's time and, per robot, the magnitude
     /// of its force on any object, N (team runs: what `forces.svg` plots).
     pub contact_forces: Vec<(f64, Vec<f64>)>,
-    /// Track runs, per frame from the reference's start: the time, the tracking robot's
-    /// distance from its reference point (m) and its wheels' longitudinal slip [left,
-    /// right] (m/s; what `tracking.svg` and `slip.svg` plot).
-    pub track: Vec<(f64, f64, [f64; 2])>,
+    /// Track runs, per frame from the reference's start (what `tracking.svg`, `slip.svg`
+    /// and `object.svg` plot).
+    pub track: Vec<TrackSample>,
+}
+
+/// One frame of a track run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackSample {
+    pub t: f64,
+    /// The robot's distance from its reference point, m.
+    pub error: f64,
+    /// Its wheels' longitudinal slip [left, right], m/s.
+    pub slip: [f64; 2],
+    /// The pushed object's centre across the robot's heading, in the robot's frame, m
+    /// (thesis Fig. 2.21).
+    pub object_y: Option<f64>,
 }
 
 /// The kinds of message on the bus, by key.
@@ -104,8 +116,10 @@ enum Decoded {
 }
 
 pub struct Recorder {
-    /// Track runs: the robot, the reference's start time and the reference.
+    /// Track runs: the robot, the reference's start time and the reference; the pushed
+    /// object.
     track_reference: Option<(u32, f64, control::reference::Trajectory)>,
+    track_object: Option<u32>,
     w: mcap::Writer<BufWriter<File>>,
     root: String,
     schemas: HashMap<Kind, u16>,
@@ -162,8 +176,13 @@ impl Recorder {
             .as_ref()
             .map(|(_, _, tr)| vec![tr.points.iter().map(|p| [p.x, p.y]).collect()])
             .unwrap_or_default();
+        let track_object = match &scenario.task {
+            protocol::scenario::TaskSpec::Track(t) => t.object,
+            _ => None,
+        };
         let mut r = Self {
             track_reference,
+            track_object,
             w,
             root: root.to_string(),
             schemas: HashMap::new(),
@@ -342,7 +361,13 @@ impl Recorder {
                     if let (Some(r), true) = (f.robot(*robot), f.time_s >= *start_s) {
                         let d = reference.at(f.time_s - start_s);
                         let slip = r.wheels.map_or([0.0; 2], |w| w.longitudinal);
-                        self.trajectories.track.push((f.time_s, (r.pose.x - d.x).hypot(r.pose.y - d.y), slip));
+                        let object_y =
+                            self.track_object.and_then(|id| f.objects.iter().find(|o| o.id == id)).map(|o| {
+                                let (s, c) = r.pose.theta.sin_cos();
+                                -s * (o.pose.x - r.pose.x) + c * (o.pose.y - r.pose.y)
+                            });
+                        let error = (r.pose.x - d.x).hypot(r.pose.y - d.y);
+                        self.trajectories.track.push(TrackSample { t: f.time_s, error, slip, object_y });
                     }
                 }
                 let s = scene::bodies(&self.scenario, &self.outlines, &f);

@@ -10,7 +10,7 @@ mod plot;
 mod tables;
 
 pub use plot::box_plot;
-pub use tables::{size_table, table, table_2_1, THESIS_TABLE_2_1};
+pub use tables::{size_table, table, table_2_1, track_table, THESIS_TABLE_2_1};
 
 use crate::launcher::{self, RunOptions, RunOutcome, Transport};
 use serde::Deserialize;
@@ -131,8 +131,12 @@ fn write_outputs(out: &Path, name: &str, rows: &[Row]) -> Result<(), String> {
     csv::results(&out.join("results.csv"), rows)?;
     csv::timing(&out.join("timing.csv"), rows)?;
     box_plot(&out.join("times.svg"), name, rows).map_err(|e| format!("box plot: {e}"))?;
-    let tables =
-        [("table-2-1.md", table_2_1(rows)), ("by-size.md", size_table(rows)), ("ch3-tables.md", ch3::tables(rows))];
+    let tables = [
+        ("table-2-1.md", table_2_1(rows)),
+        ("by-size.md", size_table(rows)),
+        ("ch3-tables.md", ch3::tables(rows)),
+        ("track.md", track_table(rows)),
+    ];
     for (file, t) in tables {
         if let Some(t) = t {
             std::fs::write(out.join(file), t).map_err(|e| format!("cannot write {file}: {e}"))?;

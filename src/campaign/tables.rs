@@ -31,7 +31,7 @@ fn mean_sd_max(v: &[f64]) -> [f64; 3] {
 pub fn table_2_1(rows: &[Row]) -> Option<String> {
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
-        let has = r.outcome.as_ref().is_ok_and(|o| metric(o, "final_position_error_m").is_some());
+        let has = r.outcome.as_ref().is_ok_and(|o| o.summary.metrics.plan_executed.is_some());
         if has && !names.contains(&r.scenario.as_str()) {
             names.push(&r.scenario);
         }
@@ -79,8 +79,50 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
     Some(t)
 }
 
-/// The consensus error's columns (empty without `mean = "consensus"`): the mean over
-/// ticks of the worst agent's error, its 99th percentile and its maximum.
+/// Track runs (thesis §2.3.4, §2.4.6), medians per scenario: the robot's tracking error,
+/// its wheels' longitudinal slip, the pushed object's lateral motion on the bumper and
+/// its final distance across its line, and the controller's solve time.
+pub fn track_table(rows: &[Row]) -> Option<String> {
+    let track = |o: &RunOutcome| metric(o, "tracking_rms_m").is_some() && metric(o, "compatible").is_none();
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        if r.outcome.as_ref().is_ok_and(track) && !names.contains(&r.scenario.as_str()) {
+            names.push(&r.scenario);
+        }
+    }
+    if names.is_empty() {
+        return None;
+    }
+    let mut t = String::from(
+        "| scenario | runs | success | tracking RMS / max [m] | wheel slip RMS / max [m/s] | object across the bumper, max [m] | object off its line at the end [m] | solve median / p99 [ms] |
+|---|---|---|---|---|---|---|---|
+",
+    );
+    for n in names {
+        let mine: Vec<&RunOutcome> =
+            rows.iter().filter(|r| r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).collect();
+        let ok = mine.iter().filter(|o| o.summary.success).count();
+        let med = |k: &str| {
+            let mut v: Vec<f64> = mine.iter().filter_map(|o| metric(o, k)).collect();
+            (!v.is_empty()).then(|| median(&mut v))
+        };
+        let f = |k: &str, d: usize| med(k).map_or("–".to_string(), |v| format!("{v:.d$}"));
+        t += &format!(
+            "| {n} | {} | {ok} | {} / {} | {} / {} | {} | {} | {} / {} |\n",
+            mine.len(),
+            f("tracking_rms_m", 4),
+            f("tracking_max_m", 4),
+            f("slip_longitudinal_rms_m_s", 4),
+            f("slip_longitudinal_max_m_s", 4),
+            f("object_lateral_max_m", 4),
+            f("object_final_path_error_m", 4),
+            f("mpc_solve_median_ms", 2),
+            f("mpc_solve_p99_ms", 2),
+        );
+    }
+    Some(t)
+}
+
 /// The console table: per scenario, successes and the median time to every target,
 /// then Table 2.1 when the runs are single-robot pushing.
 pub fn table(rows: &[Row]) -> String {
@@ -92,6 +134,10 @@ pub fn table(rows: &[Row]) -> String {
     if let Some(t21) = table_2_1(rows) {
         t += "\n";
         t += &t21;
+    }
+    if let Some(tt) = track_table(rows) {
+        t += "\n";
+        t += &tt;
     }
     t
 }

@@ -9,6 +9,7 @@
 //! (and its JSON Schema), [`source`] line and field positions, [`resolve`] the checks,
 //! [`faults`] the fault injection.
 
+pub mod controller;
 pub mod faults;
 pub mod raw;
 mod resolve;
