@@ -78,3 +78,14 @@ fn misshapen_track_tasks_are_refused_with_file_line_and_field() {
     let e = protocol::scenario::parse("bad.toml", &without).expect_err("no dynamics").to_string();
     assert!(e.contains("controller.track.controller"), "{e}");
 }
+
+/// The complete manipulation of §2.4.6 with (2.53) in the MPC: the object at
+/// (1.65, 0.15, π) within the thesis's result (0.04 m and 1.8°).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_complete_manipulation_beats_the_thesis() {
+    let o = run("ch2-forces-manipulation").await;
+    assert!(o.summary.success, "{}", o.summary.reason);
+    let (p, r) = (m(&o, "final_position_error_m"), m(&o, "final_orientation_error_rad"));
+    assert!(p < 0.04 && r < 1.8f64.to_radians(), "{p} m, {r} rad");
+    assert!(m(&o, "pushes") >= 2.0 && m(&o, "side_changes") >= 1.0, "{:?}", o.summary.metrics);
+}

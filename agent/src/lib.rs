@@ -1,6 +1,7 @@
 //! One robot's behaviour as pure step functions (DESIGN.md §3): given the world frame
 //! and the task, produce the wheel command and the status. No transport, no clock.
 
+pub mod contact;
 pub mod coverage;
 pub mod goto;
 pub mod inbox;

@@ -205,7 +205,8 @@ impl Tracker {
             Controller::Ltv { mpc, cmd, drive, pushed } => {
                 let x = [me.pose.x, me.pose.y, th, cmd.0, cmd.1];
                 let object = pushed.as_ref().and_then(|p| objects.iter().find(|o| o.id == p.id).map(|o| (p, o)));
-                let contact = object.and_then(|(p, o)| contact_in_robot_frame(p, me, o));
+                let contact =
+                    object.and_then(|(p, o)| crate::contact::measure(&p.outline, p.bumper_width, &me.pose, &o.pose));
                 let mut curvature = None;
                 match (object, contact) {
                     (Some((p, _)), Some(c)) if p.model == ContactModel::Forces => {
@@ -247,44 +248,4 @@ impl Tracker {
             }
         }
     }
-}
-
-/// The measured contact in the robot's frame: the object's centre and heading, and the
-/// y-range where the side facing the bumper overlaps it (none when it does not).
-struct Measured {
-    p_or: [f64; 2],
-    theta_or: f64,
-    y: [f64; 2],
-}
-
-fn contact_in_robot_frame(p: &Pushed, me: &RobotState, o: &ObjectState) -> Option<Measured> {
-    let (s, c) = me.pose.theta.sin_cos();
-    let to_robot = |q: P2| {
-        let (dx, dy) = (q[0] - me.pose.x, q[1] - me.pose.y);
-        [c * dx + s * dy, -s * dx + c * dy]
-    };
-    let placed = mechanics::geometry::transform(&p.outline, o.pose.x, o.pose.y, o.pose.theta);
-    let pts: Vec<P2> = placed.into_iter().map(to_robot).collect();
-    // The edge whose outward normal points most nearly back at the robot (−x).
-    let n = pts.len();
-    let (mut best, mut best_dot) = (0, f64::INFINITY);
-    for i in 0..n {
-        let (a, b) = (pts[i], pts[(i + 1) % n]);
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]).max(1e-12);
-        // Counter-clockwise outline: outward normal = edge direction turned right.
-        let nx = (b[1] - a[1]) / len;
-        if nx < best_dot {
-            best_dot = nx;
-            best = i;
-        }
-    }
-    let (a, b) = (pts[best], pts[(best + 1) % n]);
-    let half = p.bumper_width / 2.0;
-    let lo = a[1].min(b[1]).max(-half);
-    let hi = a[1].max(b[1]).min(half);
-    (hi > lo).then(|| Measured {
-        p_or: to_robot([o.pose.x, o.pose.y]),
-        theta_or: mechanics::kinematics::wrap_angle(o.pose.theta - me.pose.theta),
-        y: [lo, hi],
-    })
 }

@@ -60,6 +60,14 @@ enum Motion {
     Hold,
 }
 
+/// The contact-force constraint's constants (§2.4.6): the bumper, the object's limit
+/// surface and the contact's friction.
+struct ForcePush {
+    width: f64,
+    ls: LimitSurface,
+    mu: f64,
+}
+
 pub struct SoloOutput {
     pub wheels: (f64, f64),
     pub phase: Phase,
@@ -98,6 +106,8 @@ pub struct Solo {
     corrections_left: u32,
     lost: u32,
     obstacles: Vec<DiscObstacle>,
+    /// With `controller.push.contact = "forces"`: what (2.53) is built from.
+    forces: Option<ForcePush>,
     solve_ms: Vec<f64>,
     stopwatch: Stopwatch,
     pub report: PushReport,
@@ -144,10 +154,14 @@ impl Solo {
                 protocol::scenario::MpcSolver::Clarabel => control::ltv_mpc::QpSolver::Clarabel,
                 protocol::scenario::MpcSolver::Condensed => control::ltv_mpc::QpSolver::Condensed,
             },
+            contact_forces: p.contact == protocol::scenario::PushContact::Forces,
             ..MpcParams::default()
         });
         mpc.set_stopwatch(stopwatch);
+        let forces =
+            (p.contact == protocol::scenario::PushContact::Forces).then_some(ForcePush { width, ls, mu: mu_contact });
         Ok(Solo {
+            forces,
             stopwatch,
             robot,
             object,

@@ -4,6 +4,7 @@
 use super::{Motion, Solo};
 use crate::supervisor::Phase;
 use control::error_model::State;
+use control::ltv_mpc::forces::ForceConstraint;
 use control::ltv_mpc::{DiscObstacle, PushConstraint};
 use control::reference::Trajectory;
 use mechanics::geometry as geo;
@@ -53,7 +54,14 @@ impl Solo {
                 let state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
                 let time = *t;
                 *t += self.dt;
-                let push = self.push_constraint(r, o);
+                let push = match self.forces.is_some() {
+                    true => {
+                        let fc = self.force_constraint(r, o);
+                        self.mpc.set_force_constraint(fc);
+                        None
+                    }
+                    false => self.push_constraint(r, o),
+                };
                 self.collect_obstacles(r, o);
                 let Motion::Track { traj, .. } = &self.motion else { unreachable!() };
                 let out = self.mpc.step(&state, traj, time, push, &self.obstacles);
@@ -103,6 +111,27 @@ impl Solo {
         let y_in = |robot: Pose| -(robot[2].sin()) * (o[0] - robot[0]) + robot[2].cos() * (o[1] - robot[1]);
         let nominal = y_in(self.pusher.robot_pose(o, seg.side));
         Some(PushConstraint { r_plus: lim.plus, r_minus: lim.minus, y_or: y_in(r) - nominal })
+    }
+
+    /// (2.53) while pushing (`controller.push.contact = "forces"`): the contact measured
+    /// from the robot's and the object's poses.
+    pub(super) fn force_constraint(&self, r: Pose, o: Pose) -> Option<ForceConstraint> {
+        let fp = self.forces.as_ref()?;
+        if self.phase != Phase::Pushing {
+            return None;
+        }
+        let pose = |p: Pose| protocol::Pose2::new(p[0], p[1], p[2]);
+        let c = crate::contact::measure(&self.pusher.outline, fp.width, &pose(r), &pose(o))?;
+        let x = self.pusher.axle_to_bumper;
+        Some(ForceConstraint {
+            p_or: c.p_or,
+            theta_or: c.theta_or,
+            contacts: [[x, c.y[0]], [x, c.y[1]]],
+            mu: fp.mu,
+            f_max: fp.ls.f_max,
+            m_max: fp.ls.m_max,
+            speed: self.p.push_speed,
+        })
     }
 
     /// Disc obstacles for the MPC (2.58): occupied cells near the robot, and the object

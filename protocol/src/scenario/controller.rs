@@ -69,6 +69,18 @@ pub struct PushParams {
     /// The LTV MPC's QP solver: "condensed" (the errors eliminated, a dense dual
     /// active-set solve) or "clarabel" (the sparse interior point); the same QP.
     pub mpc_solver: MpcSolver,
+    /// The pushing constraint while pushing: "curvature" ((2.57), §2.4.7) or "forces"
+    /// (the contact forces in the decision variable and (2.53), §2.4.6; clarabel only).
+    pub contact: PushContact,
+}
+
+/// The pushing behaviour's contact constraint (`controller.push.contact`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PushContact {
+    #[default]
+    Curvature,
+    Forces,
 }
 
 /// The LTV MPC's QP solver (`controller.push.mpc_solver`).
@@ -98,6 +110,7 @@ impl Default for PushParams {
             corrections: 0,
             pose_filter_gain: 0.25,
             mpc_solver: MpcSolver::default(),
+            contact: PushContact::default(),
         }
     }
 }
