@@ -15,8 +15,9 @@ pub fn coverage() -> ExitCode {
 }
 
 /// `line-tracking`: thesis §2.4.7's check, its table and figure into `out`.
-pub fn line_tracking(offset: f64, out: &Path) -> ExitCode {
-    let runs = crate::line_tracking::all(offset);
+pub fn line_tracking(offset: f64, out: &Path, condensed: bool) -> ExitCode {
+    let solver = if condensed { control::ltv_mpc::QpSolver::Condensed } else { control::ltv_mpc::QpSolver::Clarabel };
+    let runs = crate::line_tracking::all(offset, solver);
     print!("{}", crate::line_tracking::table(&runs));
     if let Err(e) = std::fs::create_dir_all(out) {
         return fail(e);

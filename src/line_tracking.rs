@@ -2,7 +2,7 @@
 //! the 9 cm box tracks a straight line that starts beside it, with and without the
 //! pushing constraint (2.57), against the rapier plant. `pushswarm line-tracking`.
 
-use control::ltv_mpc::{LtvMpc, MpcParams, PushConstraint};
+use control::ltv_mpc::{LtvMpc, MpcParams, PushConstraint, QpSolver};
 use control::reference::Trajectory;
 use mechanics::kinematics::wrap_angle;
 use mechanics::stable_push::{curvature_limits, LimitSurface, LineContact};
@@ -38,6 +38,11 @@ fn scenario() -> protocol::Scenario {
 /// Track the line y = `offset` (the robot starts on y = 0 with the box in front) for
 /// 1.2 m at 3 cm/s, with or without (2.57).
 pub fn run(offset: f64, constrained: bool) -> LineRun {
+    run_with(offset, constrained, QpSolver::Clarabel)
+}
+
+/// [`run`] with the LTV MPC's QP taken by `solver`.
+pub fn run_with(offset: f64, constrained: bool, solver: QpSolver) -> LineRun {
     let sc = scenario();
     let mut plant = Plant::new(&sc);
     let drive = sc.robot_model.diff_drive();
@@ -49,6 +54,7 @@ pub fn run(offset: f64, constrained: bool) -> LineRun {
         ts: sc.time.tick_s,
         wheel_speed_max: drive.max_speed() * 0.9,
         axle_length: drive.axle_length,
+        solver,
         ..MpcParams::default()
     });
     // Close the 1.7 cm gap to the box first, straight.
@@ -96,11 +102,11 @@ pub fn run(offset: f64, constrained: bool) -> LineRun {
 }
 
 /// The four runs of the check: offsets ±`offset`, with and without (2.57).
-pub fn all(offset: f64) -> Vec<LineRun> {
+pub fn all(offset: f64, solver: QpSolver) -> Vec<LineRun> {
     let mut v = Vec::new();
     for constrained in [true, false] {
         for o in [offset, -offset] {
-            v.push(run(o, constrained));
+            v.push(run_with(o, constrained, solver));
         }
     }
     v

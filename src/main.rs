@@ -217,6 +217,9 @@ enum Cmd {
         /// Where to write line-tracking.svg.
         #[arg(long, default_value = "runs")]
         out: PathBuf,
+        /// The LTV MPC's QP solver: `clarabel` (default) or `condensed`.
+        #[arg(long, default_value = "clarabel", value_parser = ["clarabel", "condensed"])]
+        mpc_solver: String,
     },
     /// Plan a push scenario without running it: the pushes (side, start, end, points,
     /// preemptive or not) the pushing robot would execute, and the planning time.
@@ -515,7 +518,9 @@ fn main() -> ExitCode {
             }
         }
         Cmd::BenchCoverage => bench_cmds::coverage(),
-        Cmd::LineTracking { offset, out } => bench_cmds::line_tracking(offset, &out),
+        Cmd::LineTracking { offset, out, mpc_solver } => {
+            bench_cmds::line_tracking(offset, &out, mpc_solver == "condensed")
+        }
         Cmd::BenchForceQp => bench_cmds::force_qp(),
         Cmd::BenchMpc { json } => bench_cmds::mpc(json),
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),

@@ -20,3 +20,22 @@ fn the_pushing_constraint_keeps_the_contact_on_either_side() {
         );
     }
 }
+
+/// The condensed solver (issue 16, item 4) leaves the check's results unchanged within
+/// 1 mm: the same QP, solved to a tighter tolerance than clarabel's.
+#[test]
+fn the_condensed_solver_tracks_the_line_as_clarabel_does() {
+    use control::ltv_mpc::QpSolver;
+    for constrained in [true, false] {
+        let a = pushswarm::line_tracking::run_with(0.05, constrained, QpSolver::Clarabel);
+        let b = pushswarm::line_tracking::run_with(0.05, constrained, QpSolver::Condensed);
+        for (x, y, what) in [
+            (a.max_contact_slip_m, b.max_contact_slip_m, "contact slip"),
+            (a.final_line_error_m, b.final_line_error_m, "box off the line"),
+        ] {
+            assert!((x - y).abs() < 1e-3, "constrained {constrained}: {what} {x} (clarabel) vs {y} (condensed)");
+        }
+        let path = a.object.iter().zip(&b.object).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).fold(0.0, f64::max);
+        assert!(path < 1e-3, "constrained {constrained}: the box's paths differ by {path} m");
+    }
+}

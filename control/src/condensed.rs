@@ -212,3 +212,72 @@ mod tests {
         assert!(worst < 1e-3, "largest input difference {worst}");
     }
 }
+
+/// Where the two solvers' inputs differ (clarabel stops at 1e-6 tolerances), the
+/// condensed solution is the better one: its cost is lower and it violates nothing.
+#[cfg(test)]
+mod optimality {
+    use crate::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
+    use crate::reference::Trajectory;
+
+    fn cost_and_violation(mpc: &LtvMpc, z: &[f64]) -> (f64, f64) {
+        let pm = &mpc.p_mat;
+        let mut c = 0.0;
+        for (col, zc) in z.iter().enumerate() {
+            for idx in pm.colptr[col]..pm.colptr[col + 1] {
+                let (row, v) = (pm.rowval[idx], pm.nzval[idx]);
+                let f = if row == col { 0.5 } else { 1.0 };
+                c += f * v * z[row] * zc;
+            }
+            c += mpc.q[col] * zc;
+        }
+        let am = &mpc.a.matrix;
+        let mut az = vec![0.0; mpc.rows.total];
+        for (col, zc) in z.iter().enumerate() {
+            for idx in am.colptr[col]..am.colptr[col + 1] {
+                az[am.rowval[idx]] += am.nzval[idx] * zc;
+            }
+        }
+        let first = mpc.rows.dynamics + 5 * mpc.p.horizon;
+        let viol = az
+            .iter()
+            .zip(&mpc.b)
+            .enumerate()
+            .map(|(r, (a, b))| if r < first { (a - b).abs() } else { (a - b).max(0.0) })
+            .fold(0.0, f64::max);
+        (c, viol)
+    }
+
+    #[test]
+    fn where_the_solvers_differ_the_condensed_solution_costs_less() {
+        let path: Vec<[f64; 2]> =
+            (0..=200).map(|i| i as f64 / 200.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
+        let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
+        let obstacles: Vec<DiscObstacle> = (0..6)
+            .map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 })
+            .collect();
+        let mut mpc = LtvMpc::new(MpcParams { horizon: 15, ..MpcParams::default() });
+        let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
+        let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
+        let mut differed = 0;
+        for k in 0..150 {
+            let out = mpc.step(&x, &traj, k as f64 * 0.1, Some(push), &obstacles);
+            let theirs = mpc.solver_solution();
+            let ours = mpc.solve_condensed().unwrap();
+            let worst = theirs.iter().zip(&ours.z).take(30).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let (ca, va) = cost_and_violation(&mpc, &theirs);
+            let (cb, vb) = cost_and_violation(&mpc, &ours.z);
+            assert!(vb < 1e-9 && va < 1e-6, "step {k}: violations {va:e} (clarabel), {vb:e} (condensed)");
+            if worst > 2e-4 {
+                differed += 1;
+                assert!(cb < ca, "step {k}: inputs {worst:e} apart, the condensed cost {cb} not below {ca}");
+            }
+            let mut pose = [x[0], x[1], x[2]];
+            mechanics::kinematics::advance_unicycle(&mut pose, out.v, out.omega, 0.1, 10);
+            x[..3].copy_from_slice(&pose);
+            x[3] = out.v;
+            x[4] = out.omega;
+        }
+        assert!(differed > 0, "the solvers never differed: the test checks nothing");
+    }
+}

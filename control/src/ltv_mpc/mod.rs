@@ -487,6 +487,12 @@ impl LtvMpc {
         self.u_plan.clone()
     }
 
+    /// clarabel's last solution z (tests compare it with the condensed solver's).
+    #[cfg(test)]
+    pub(crate) fn solver_solution(&self) -> Vec<f64> {
+        self.solver.solution.x.clone()
+    }
+
     /// The predicted errors of the last step (ẽ, before the QP).
     pub fn predicted(&self) -> &[Error] {
         &self.e_pred
