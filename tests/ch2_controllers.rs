@@ -60,6 +60,8 @@ fn misshapen_track_tasks_are_refused_with_file_line_and_field() {
         ("speed_m_s = 0.3", "speed_m_s = -0.3", "task.speed_m_s"),
         ("length_m = 1.2 },", "length_m = 1e5 },", "task.path"),
         ("radius_m = 0.4,", "radius_m = 0.0,", "task.path[3].radius_m"),
+        // A crawl of a profile would sample ~10¹⁰ reference points: refused.
+        ("accel_m_s2 = 0.5", "accel_m_s2 = 1e-15", "task.path"),
         ("slip_constraint = true", "slip_constraint = true\ncontact = \"forces\"", "controller.track.contact"),
         ("[robot_model.dynamics]", "[robot_model.dynamics]\nbody_mass = 20.0", "robot_model.dynamics.body_mass"),
     ] {

@@ -119,9 +119,11 @@ impl DrivenWheels {
             };
             // The motor's envelope: full torque at rest, none along the spin at no-load
             // speed, full braking torque always.
-            let along = p.max_torque * (1.0 - self.spin[k] / p.no_load_speed);
-            let against = -p.max_torque * (1.0 + self.spin[k] / p.no_load_speed);
-            *t = asked.clamp(against.max(-p.max_torque), along.min(p.max_torque));
+            let hi = (p.max_torque * (1.0 - self.spin[k] / p.no_load_speed)).min(p.max_torque);
+            let lo = (-p.max_torque * (1.0 + self.spin[k] / p.no_load_speed)).max(-p.max_torque);
+            // Beyond twice the no-load speed either way (a wheel the floor spun up) the
+            // envelope is empty: the motor brakes with all it has.
+            *t = if lo <= hi { asked.clamp(lo, hi) } else { -p.max_torque * self.spin[k].signum() };
         }
         // Unknowns J = [along_L, across_L, along_R, across_R] (impulses on the body); the
         // constraint velocities c = contact velocity − rim velocity.
@@ -280,6 +282,22 @@ mod tests {
             w.step(&p, [c, c], [0.0; 3], 0.001); // no load: nothing holds the wheel back
         }
         assert!(w.spin[0] <= p.no_load_speed && w.spin[0] > 0.99 * p.no_load_speed, "{}", w.spin[0]);
+    }
+
+    /// A wheel spun past twice the no-load speed does not panic the envelope: the motor
+    /// brakes it.
+    #[test]
+    fn an_overspun_wheel_is_braked() {
+        let p = pioneer();
+        let mut w = DrivenWheels {
+            spin: [3.0 * p.no_load_speed, -3.0 * p.no_load_speed],
+            drive: Drive::Torque([p.max_torque, -p.max_torque]),
+            ..DrivenWheels::default()
+        };
+        let c = ContactVelocity { along: 0.0, across: 0.0 };
+        let before = w.spin;
+        w.step(&p, [c, c], [0.0; 3], 0.001);
+        assert!(w.spin[0] < before[0] && w.spin[1] > before[1], "{:?} -> {:?}", before, w.spin);
     }
 
     /// The supports carry the weight; braking (a_x < 0) unloads the rear caster onto the

@@ -57,8 +57,11 @@ impl ForceConstraint {
         let a_v = [c, -s, 0.0];
         let a_w = [-c * py + s * px, s * py + c * px, 1.0];
         let th = self.mu.atan();
-        let k = self.speed * self.f_max;
-        let h = [k / (self.f_max * self.f_max), k / (self.f_max * self.f_max), k / (self.m_max * self.m_max)];
+        // A frictionless floor (f_max = 0) has no limit surface: the loader refuses it for
+        // this constraint, and here it gives zero rows rather than NaN.
+        let (f, m) = (self.f_max.max(1e-12), self.m_max.max(1e-12));
+        let k = self.speed * f;
+        let h = [k / (f * f), k / (f * f), k / (m * m)];
         let mut d = [[0.0; 4]; 3];
         // f_c = [f_1R, f_1L, f_2R, f_2L] (2.39): right edge at −θ_μ, left at +θ_μ.
         for (i, pt) in self.contacts.iter().enumerate() {
@@ -140,5 +143,48 @@ mod tests {
         assert!(residual(&fc, v, v / (0.95 * lim.plus)) > 1e-3 * scale, "just inside r_lim+");
         assert!(residual(&fc, v, v / (1.05 * lim.minus)) < 1e-4 * scale, "just outside r_lim-");
         assert!(residual(&fc, v, v / (0.95 * lim.minus)) > 1e-3 * scale, "just inside r_lim-");
+    }
+
+    /// The QP's (2.53) rows say what [`ForceConstraint::rows`] says: on a push along a
+    /// gentle curve, every step of the solution has its rigid twist equal to D f_c within
+    /// the slack, and f_c ≥ 0 (a mis-placed slot breaks the equality).
+    #[test]
+    fn the_qp_rows_hold_the_rigid_contact_condition() {
+        use crate::ltv_mpc::{e_col, f_col, LtvMpc, MpcParams};
+        use crate::reference::Trajectory;
+        let square = mechanics::shapes::rectangle(0.09, 0.09);
+        let ls = LimitSurface::of_footprint(&square, 0.05, 0.3);
+        let fc = ForceConstraint {
+            p_or: [0.095, 0.004],
+            theta_or: 0.02,
+            contacts: [[0.05, -0.035], [0.05, 0.035]],
+            mu: 0.5,
+            f_max: ls.f_max,
+            m_max: ls.m_max,
+            speed: 0.03,
+        };
+        let path: Vec<[f64; 2]> = (0..=100).map(|i| i as f64 * 0.005).map(|x| [x, 0.3 * x * x]).collect();
+        let traj = Trajectory::along(&path, 0.03, 0.1, 0.1, false);
+        let h = 15;
+        let mut mpc = LtvMpc::new(MpcParams { horizon: h, contact_forces: true, ..MpcParams::default() });
+        mpc.set_force_constraint(Some(fc));
+        let out = mpc.step(&[0.0, 0.002, 0.0, 0.03, 0.0], &traj, 1.0, None, &[]);
+        assert!(out.solved);
+        let z = mpc.solver_solution();
+        let r = fc.rows();
+        let slack = z[7 * h];
+        assert!(slack.abs() < 1e-6, "a gentle push should need no slack: {slack}");
+        for i in 0..h {
+            let rf = &mpc.refs[i + 1];
+            let (v, w) = (rf.v + z[e_col(h, i + 1, 3)], rf.omega + z[e_col(h, i + 1, 4)]);
+            let f: [f64; 4] = std::array::from_fn(|m| z[f_col(h, i, m)]);
+            assert!(f.iter().all(|x| *x > -1e-6), "step {i}: f_c {f:?}");
+            for c in 0..3 {
+                let rigid = r.a_v[c] * v + r.a_w[c] * w;
+                let given: f64 = (0..4).map(|m| r.d[c][m] * f[m]).sum();
+                assert!((rigid - given).abs() <= slack.max(0.0) + 1e-6, "step {i}, row {c}: {rigid} vs {given}");
+            }
+        }
+        assert!(mpc.planned_forces().is_some_and(|f| f.iter().sum::<f64>() > 0.0), "the box is pushed");
     }
 }

@@ -171,7 +171,7 @@ pub struct LtvMpc {
     u_plan: Vec<Input>,
     u_prev: Input,
     e_pred: Vec<Error>,
-    refs: Vec<RefPoint>,
+    pub(crate) refs: Vec<RefPoint>,
     pub(crate) steps: Vec<Step>,
     /// The condensed solver's workspace and its last solution z.
     pub(crate) condensed: crate::condensed::Workspace,
@@ -193,11 +193,11 @@ const WHEEL_SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.
 pub(crate) fn u_col(i: usize, k: usize) -> usize {
     2 * i + k
 }
-fn e_col(p: usize, j: usize, k: usize) -> usize {
+pub(crate) fn e_col(p: usize, j: usize, k: usize) -> usize {
     2 * p + 5 * (j - 1) + k // j = 1..=p
 }
 /// f_c of step i (after the slacks: the condensed solver's layout is unchanged).
-fn f_col(p: usize, i: usize, m: usize) -> usize {
+pub(crate) fn f_col(p: usize, i: usize, m: usize) -> usize {
     7 * p + 2 + 4 * i + m
 }
 

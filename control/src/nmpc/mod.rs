@@ -79,7 +79,8 @@ pub struct NmpcOutput {
     pub outer_iterations: usize,
     pub inner_iterations: usize,
     pub cost: f64,
-    /// ‖F₁(z) − Π_C(F₁(z))‖: how far the constraints are from holding.
+    /// The ALM's ‖Δy‖ / c at the end (optimization_engine's measure of how far F₁(z) is
+    /// from C, the constraints holding).
     pub infeasibility: f64,
 }
 

@@ -61,6 +61,8 @@ const SAMPLE_M: f64 = 0.01;
 /// The longest path and the most pieces a task may have (its samples are allocated).
 pub const MAX_LENGTH_M: f64 = 1000.0;
 pub const MAX_PIECES: usize = 1000;
+/// The longest a path may take at its speed profile, s (its reference is sampled per tick).
+pub const MAX_DURATION_S: f64 = 1e5;
 
 impl TrackSpec {
     /// The path sampled every centimetre or so, from `start` [x, y, θ].
@@ -95,6 +97,15 @@ impl TrackSpec {
         pts
     }
 
+    /// How long the speed profile takes along the path (trapezoidal: `accel_m_s2` at both
+    /// ends, cruising at `speed_m_s`), s.
+    pub fn duration_s(&self) -> f64 {
+        let (l, v, a) = (self.length_m(), self.speed_m_s, self.accel_m_s2);
+        let t_acc = (v / a).min((l / a).sqrt());
+        let d_acc = 0.5 * a * t_acc * t_acc;
+        2.0 * t_acc + ((l - 2.0 * d_acc) / (a * t_acc).max(1e-300)).max(0.0)
+    }
+
     /// The path's length, m.
     pub fn length_m(&self) -> f64 {
         self.path
@@ -117,6 +128,12 @@ impl TrackSpec {
         }
         if self.length_m() > MAX_LENGTH_M {
             return Err(format!("task.path is {} m long, at most {MAX_LENGTH_M}", self.length_m()));
+        }
+        if !(self.speed_m_s > 0.0 && self.accel_m_s2 > 0.0) || self.duration_s() > MAX_DURATION_S {
+            return Err(format!(
+                "task.speed_m_s and task.accel_m_s2 make the path take {:.3e} s, at most {MAX_DURATION_S:e}",
+                self.duration_s()
+            ));
         }
         Ok(())
     }

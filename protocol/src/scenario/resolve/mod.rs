@@ -139,6 +139,15 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
         Some(c) => (Some(c.span()), controller(cx, Some(c))?),
         None => (None, controller(cx, None)?),
     };
+    if let (TaskSpec::Push { object, .. }, PushContact::Forces) = (&task, controller.push.contact) {
+        if objects.get(*object as usize).is_some_and(|o| o.floor_friction <= 0.0) {
+            return cx.err(
+                csp,
+                "controller.push.contact",
+                "\"forces\" needs the object's floor_friction above 0 (its limit surface)",
+            );
+        }
+    }
     if let TaskSpec::Push { .. } = task {
         // The planner's occupancy grid covers the arena at this resolution.
         let res = controller.push.grid_resolution_m;
@@ -169,6 +178,15 @@ pub(super) fn resolve(cx: &Ctx, raw: RawScenario) -> Result<Scenario> {
         }
         if tc.contact != ContactModel::None && !matches!(model.bumper, Bumper::Flat { .. }) {
             return cx.err(csp, "controller.track.contact", "a pushing constraint needs a flat bumper");
+        }
+        if let (ContactModel::Forces, Some(o)) = (tc.contact, t.object.and_then(|o| objects.get(o as usize))) {
+            if o.floor_friction <= 0.0 {
+                return cx.err(
+                    csp,
+                    "controller.track.contact",
+                    "\"forces\" needs the object's floor_friction above 0 (its limit surface)",
+                );
+            }
         }
         if tc.contact != ContactModel::None && tc.controller != TrackController::LtvMpc {
             return cx.err(csp, "controller.track.contact", "is the LTV MPC's: set controller = \"ltv_mpc\"");

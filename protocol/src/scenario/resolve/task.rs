@@ -107,7 +107,7 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
                     );
                 }
             }
-            let end = t.start_s + t.length_m() / t.speed_m_s;
+            let end = t.start_s + t.duration_s();
             if end > w.time_limit_s {
                 return cx.err(
                     Some(tsp),
