@@ -242,7 +242,8 @@ impl Tracker {
                 if !out.solved {
                     self.report.mpc_failures += 1;
                 }
-                let (l, r) = drive.saturate(drive.wheels(out.v, out.omega).0, drive.wheels(out.v, out.omega).1);
+                let (l, r) = drive.wheels(out.v, out.omega);
+                let (l, r) = drive.saturate(l, r);
                 *cmd = drive.unicycle(l, r);
                 TrackOutput { torque: None, wheels: (l, r), state, error, nmpc: None }
             }

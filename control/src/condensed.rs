@@ -175,21 +175,28 @@ impl LtvMpc {
     }
 }
 
+/// The bench's problem: an S-curve under the pushing constraint, six obstacles beside it.
+#[cfg(test)]
+fn bench_problem() -> (crate::reference::Trajectory, Vec<crate::ltv_mpc::DiscObstacle>) {
+    let path: Vec<[f64; 2]> =
+        (0..=200).map(|i| i as f64 / 200.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
+    let traj = crate::reference::Trajectory::along(&path, 0.05, 0.1, 0.1, false);
+    let obstacles = (0..6)
+        .map(|k| crate::ltv_mpc::DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 })
+        .collect();
+    (traj, obstacles)
+}
+
 #[cfg(test)]
 mod tests {
-    use crate::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
-    use crate::reference::Trajectory;
+    use super::bench_problem;
+    use crate::ltv_mpc::{LtvMpc, MpcParams, PushConstraint};
 
     /// On the bench's problems (an S-curve under the pushing constraint, six obstacles
     /// beside it), the condensed solve and clarabel's agree on the inputs.
     #[test]
     fn the_condensed_solve_matches_clarabels() {
-        let path: Vec<[f64; 2]> =
-            (0..=200).map(|i| i as f64 / 200.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
-        let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
-        let obstacles: Vec<DiscObstacle> = (0..6)
-            .map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 })
-            .collect();
+        let (traj, obstacles) = bench_problem();
         let mut mpc = LtvMpc::new(MpcParams { horizon: 15, ..MpcParams::default() });
         let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
         let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];
@@ -217,8 +224,8 @@ mod tests {
 /// condensed solution is the better one: its cost is lower and it violates nothing.
 #[cfg(test)]
 mod optimality {
-    use crate::ltv_mpc::{DiscObstacle, LtvMpc, MpcParams, PushConstraint};
-    use crate::reference::Trajectory;
+    use super::bench_problem;
+    use crate::ltv_mpc::{LtvMpc, MpcParams, PushConstraint};
 
     fn cost_and_violation(mpc: &LtvMpc, z: &[f64]) -> (f64, f64) {
         let pm = &mpc.p_mat;
@@ -250,12 +257,7 @@ mod optimality {
 
     #[test]
     fn where_the_solvers_differ_the_condensed_solution_costs_less() {
-        let path: Vec<[f64; 2]> =
-            (0..=200).map(|i| i as f64 / 200.0).map(|s| [1.2 * s, 0.15 * (std::f64::consts::TAU * s).sin()]).collect();
-        let traj = Trajectory::along(&path, 0.05, 0.1, 0.1, false);
-        let obstacles: Vec<DiscObstacle> = (0..6)
-            .map(|k| DiscObstacle { center: [0.2 * k as f64, 0.35 - 0.7 * (k % 2) as f64], radius: 0.1 })
-            .collect();
+        let (traj, obstacles) = bench_problem();
         let mut mpc = LtvMpc::new(MpcParams { horizon: 15, ..MpcParams::default() });
         let push = PushConstraint { r_plus: 0.21, r_minus: -0.21, y_or: 0.0 };
         let mut x = [0.0, 0.01, 0.0, 0.0, 0.0];

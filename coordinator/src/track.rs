@@ -24,30 +24,49 @@ pub fn path_start(t: &TrackSpec, sc: &protocol::Scenario) -> [f64; 3] {
     t.start.unwrap_or_else(|| sc.robots.get(t.robot as usize).map_or([0.0; 3], |r| r.pose))
 }
 
-/// Running sums over the tracked ticks.
+/// RMS and max of a series of magnitudes, kept as running sums.
+#[derive(Debug, Clone, Copy, Default)]
+struct Spread {
+    n: u64,
+    sum2: f64,
+    max: f64,
+    last: f64,
+}
+
+impl Spread {
+    fn push(&mut self, v: f64) {
+        self.n += 1;
+        self.sum2 += v * v;
+        self.max = self.max.max(v);
+        self.last = v;
+    }
+    fn rms(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum2 / self.n as f64).sqrt())
+    }
+    fn max(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.max)
+    }
+    fn last(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.last)
+    }
+}
+
+/// What the tracked ticks gave so far.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct TrackWatch {
     reference: Option<Trajectory>,
-    ticks: u64,
-    pos2: f64,
-    pos_max: f64,
-    rot2: f64,
-    rot_max: f64,
-    /// Wheel slip samples (two wheels per tick) and their sums.
-    slips: u64,
-    long2: f64,
-    long_max: f64,
-    lat2: f64,
-    lat_max: f64,
-    /// The pushed object: its lateral offset in the robot's frame at the start, and the
-    /// sums of its change (thesis Fig. 2.21) and of its distance across its reference (the
+    /// The robot's position and heading errors.
+    position: Spread,
+    heading: Spread,
+    /// Its wheels' longitudinal and lateral slip (two samples a tick).
+    slip_long: Spread,
+    slip_lat: Spread,
+    /// The pushed object: its lateral offset in the robot's frame at the start, the
+    /// change of it (thesis Fig. 2.21) and its distance across its reference (the
     /// robot's, moved by that offset).
     object_offset0: Option<[f64; 2]>,
-    obj_ticks: u64,
-    obj_lat2: f64,
-    obj_lat_max: f64,
-    obj_err2: f64,
-    obj_err_last: f64,
+    object_lateral: Spread,
+    object_path: Spread,
 }
 
 /// `o` in the frame of a robot at `r`.
@@ -80,21 +99,12 @@ impl Coordinator {
         let tau = frame.time_s - t.start_s;
         if let (Some(r), true) = (me, tau >= 0.0) {
             let d = reference.at(tau);
-            let e = (r.pose.x - d.x).hypot(r.pose.y - d.y);
-            let h = wrap_angle(r.pose.theta - d.theta).abs();
-            w.ticks += 1;
-            w.pos2 += e * e;
-            w.pos_max = w.pos_max.max(e);
-            w.rot2 += h * h;
-            w.rot_max = w.rot_max.max(h);
+            w.position.push((r.pose.x - d.x).hypot(r.pose.y - d.y));
+            w.heading.push(wrap_angle(r.pose.theta - d.theta).abs());
             if let Some(s) = &r.wheels {
                 for k in 0..2 {
-                    let (l, a) = (s.longitudinal[k].abs(), s.lateral[k].abs());
-                    w.slips += 1;
-                    w.long2 += l * l;
-                    w.long_max = w.long_max.max(l);
-                    w.lat2 += a * a;
-                    w.lat_max = w.lat_max.max(a);
+                    w.slip_long.push(s.longitudinal[k].abs());
+                    w.slip_lat.push(s.lateral[k].abs());
                 }
             }
         }
@@ -108,12 +118,8 @@ impl Coordinator {
                     let (s, c) = d.theta.sin_cos();
                     let want = [d.x + c * off0[0] - s * off0[1], d.y + s * off0[0] + c * off0[1]];
                     let e = (-s * (o.pose.x - want[0]) + c * (o.pose.y - want[1])).abs();
-                    let lat = (rel[1] - off0[1]).abs();
-                    w.obj_ticks += 1;
-                    w.obj_lat2 += lat * lat;
-                    w.obj_lat_max = w.obj_lat_max.max(lat);
-                    w.obj_err2 += e * e;
-                    w.obj_err_last = e;
+                    w.object_lateral.push((rel[1] - off0[1]).abs());
+                    w.object_path.push(e);
                 }
             }
         }
@@ -140,22 +146,21 @@ impl Coordinator {
             format!("the robot ended {final_err:.3} m from the path's end (tolerance {} m)", t.tolerance_m)
         };
         let w = self.track.clone().unwrap_or_default();
-        let rms = |s: f64, n: u64| (n > 0).then(|| (s / n as f64).sqrt());
         let metrics = Metrics {
             final_position_error_m: Some(final_err),
             total_time_s: Some(frame.time_s),
-            tracking_rms_m: rms(w.pos2, w.ticks),
-            tracking_max_m: (w.ticks > 0).then_some(w.pos_max),
-            tracking_rms_rad: rms(w.rot2, w.ticks),
-            tracking_max_rad: (w.ticks > 0).then_some(w.rot_max),
-            slip_longitudinal_rms_m_s: rms(w.long2, w.slips),
-            slip_longitudinal_max_m_s: (w.slips > 0).then_some(w.long_max),
-            slip_lateral_rms_m_s: rms(w.lat2, w.slips),
-            slip_lateral_max_m_s: (w.slips > 0).then_some(w.lat_max),
-            object_lateral_rms_m: rms(w.obj_lat2, w.obj_ticks),
-            object_lateral_max_m: (w.obj_ticks > 0).then_some(w.obj_lat_max),
-            object_path_rms_m: rms(w.obj_err2, w.obj_ticks),
-            object_final_path_error_m: (w.obj_ticks > 0).then_some(w.obj_err_last),
+            tracking_rms_m: w.position.rms(),
+            tracking_max_m: w.position.max(),
+            tracking_rms_rad: w.heading.rms(),
+            tracking_max_rad: w.heading.max(),
+            slip_longitudinal_rms_m_s: w.slip_long.rms(),
+            slip_longitudinal_max_m_s: w.slip_long.max(),
+            slip_lateral_rms_m_s: w.slip_lat.rms(),
+            slip_lateral_max_m_s: w.slip_lat.max(),
+            object_lateral_rms_m: w.object_lateral.rms(),
+            object_lateral_max_m: w.object_lateral.max(),
+            object_path_rms_m: w.object_path.rms(),
+            object_final_path_error_m: w.object_path.last(),
             report: self.report.clone(),
             ..Metrics::default()
         };

@@ -2,6 +2,7 @@
 //! [`RejectCounter`] counts and logs rejections so no bad message panics a process.
 
 use crate::messages::*;
+use crate::reports::SimStats;
 use crate::summary::RunSummary;
 use schemars::JsonSchema;
 use serde::{de::DeserializeOwned, Serialize};

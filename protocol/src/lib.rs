@@ -7,6 +7,7 @@
 pub mod codec;
 pub mod keys;
 pub mod messages;
+pub mod reports;
 pub mod scenario;
 pub mod schemas;
 pub mod seq;
@@ -15,6 +16,7 @@ pub mod watchdog;
 
 pub use codec::{decode, encode, DecodeError, Reject, RejectCounter, Rejections, Validate};
 pub use messages::*;
+pub use reports::*;
 pub use scenario::Scenario;
 pub use seq::SeqWindow;
 pub use summary::{AgentEvent, AgentEventKind, Metrics, RunSummary, TargetResult, WALL_CLOCK_METRICS};
