@@ -1,15 +1,14 @@
 //! The subcommands of `pushswarm` that are more than a call into the launcher or a
 //! role: planning a push, replaying a recording, writing the schemas, serving the
-//! virtual lab. Each returns the process's exit code: 0 success, 1 a negative result
-//! (no plan, a replay that differs), 2 an error.
+//! virtual lab. Each returns the process's exit code ([`crate::exit`]): 0 success, 1 a
+//! negative result (no plan, a replay that differs), 2 bad input, 3 another error.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// Prints `error: ...` and gives exit code 2.
+/// Prints `error: ...` and gives exit code 2 (bad input).
 pub fn fail(e: impl std::fmt::Display) -> ExitCode {
-    eprintln!("error: {e}");
-    ExitCode::from(2)
+    crate::exit::bad_input(e)
 }
 
 /// `pushswarm simulator --virtual-lab`: serves the lab (a lab file's addresses, or

@@ -8,6 +8,7 @@ pub mod bench_cmds;
 pub mod bus;
 pub mod campaign;
 pub mod commands;
+pub mod exit;
 pub mod harness;
 pub mod launcher;
 pub mod line_tracking;

@@ -129,7 +129,11 @@ pub struct Recorder {
     scenario: Scenario,
     outlines: Vec<Vec<P2>>,
     last_flush: Instant,
-    last_task: Option<protocol::TaskKind>,
+    /// The newest task (the progress bar reads its targets).
+    pub last_task: Option<protocol::TaskKind>,
+    /// Each robot's newest state, and the pushes its newest report counts.
+    pub states: Vec<Option<protocol::AgentState>>,
+    pub pushes: u32,
     pub trajectories: Trajectories,
     pub summary: Option<RunSummary>,
     pub stats: Option<SimStats>,
@@ -206,6 +210,8 @@ impl Recorder {
             last_frame_time_s: 0.0,
             frame_seqs: Default::default(),
             arrived: vec![false; scenario.robots.len()],
+            states: vec![None; scenario.robots.len()],
+            pushes: 0,
             rejected: Default::default(),
             live: None,
             static_scene: serde_json::to_vec(&scene::static_scene(scenario))?,
@@ -388,6 +394,12 @@ impl Recorder {
             Decoded::Status(s) => {
                 if let Some(a) = self.arrived.get_mut(s.robot as usize) {
                     *a = s.state == protocol::AgentState::Arrived;
+                }
+                if let Some(st) = self.states.get_mut(s.robot as usize) {
+                    *st = Some(s.state);
+                }
+                if let Some(r) = &s.report {
+                    self.pushes = self.pushes.max(r.pushes);
                 }
                 if let Some(plan) = s.report.map(|r| r.plan).filter(|p| !p.is_empty()) {
                     if self.trajectories.references.last() != Some(&plan) {

@@ -1,7 +1,7 @@
 //! `pushswarm record`: a run that another process started (here a launcher in this test,
 //! in a lab roles on several hosts) is recorded from outside: run.mcap, and at its end
 //! summary.json and the plots, the same summary as the launcher's. Ctrl-C writes what
-//! the recorder has, with a failed summary.
+//! the recorder has, with a failed summary marked interrupted.
 
 mod common;
 
@@ -56,7 +56,7 @@ async fn a_run_started_elsewhere_is_recorded_to_its_end() {
     let o = launched.await.unwrap().unwrap();
     assert!(o.summary.success, "{:?}", o.summary);
     assert!(a.wait().unwrap().success(), "the recorder of the whole run exits 0 on a successful run");
-    assert_eq!(b.wait().unwrap().code(), Some(1), "a recording stopped before the end is a failed run");
+    assert_eq!(b.wait().unwrap().code(), Some(130), "a recording stopped before the end exits 130 (interrupted)");
 
     // The whole run: the coordinator's summary, the simulator's report, the frames from
     // when the recorder joined to the end, the plots.
@@ -81,8 +81,8 @@ async fn a_run_started_elsewhere_is_recorded_to_its_end() {
     }
     // Stopped at about 20 s of a 176 s run: what it had, and why it ended.
     let cut_summary = read(&cut);
-    assert!(!cut_summary.success);
-    assert!(cut_summary.reason.contains("stopped by the user at t = "), "{}", cut_summary.reason);
+    assert!(!cut_summary.success && cut_summary.interrupted);
+    assert!(cut_summary.reason.contains("interrupted by the user at t = "), "{}", cut_summary.reason);
     let kept = frames(&cut);
     assert!(!kept.is_empty() && kept.len() < theirs.len() / 2, "{} of {} frames", kept.len(), theirs.len());
     assert!(theirs.windows(kept.len()).any(|w| w == kept.as_slice()), "its frames are the run's");

@@ -41,6 +41,7 @@ impl Coordinator {
         metrics: Metrics,
     ) -> RunSummary {
         RunSummary {
+            interrupted: false,
             run: self.run.clone(),
             scenario: self.sc.name.clone(),
             seed: self.sc.seed,

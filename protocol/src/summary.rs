@@ -40,6 +40,10 @@ pub struct RunSummary {
     /// Messages the coordinator rejected, by reason.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub rejected_by_reason: crate::Rejections,
+    /// The run was stopped by Ctrl-C (or SIGTERM) before it ended: the figures are of
+    /// the part that ran.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interrupted: bool,
 }
 
 /// An agent that went or came back during a run.

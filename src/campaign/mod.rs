@@ -1,12 +1,14 @@
 //! `pushswarm campaign`: a list of scenarios × seeds, run up to `--jobs` at a time, into
-//! `results.csv`, a box plot of the time to reach every target (thesis Fig. 4.8) and a
-//! console table. Runs here; [`csv`] writes results.csv and timing.csv, [`tables`] the
-//! Markdown tables, [`plot`] the box plot.
+//! `results.csv`, a box plot of the time to reach every target (thesis Fig. 4.8), a
+//! console table and `report.html`. Runs here; [`csv`] writes results.csv and
+//! timing.csv, [`tables`] the Markdown tables, [`plot`] the box plot, [`report`] the
+//! report.
 
 mod ch3;
 mod csv;
 pub mod hypothesis;
 mod plot;
+pub mod report;
 mod tables;
 
 pub use plot::box_plot;
@@ -48,6 +50,16 @@ pub fn load(path: &Path) -> Result<CampaignFile, String> {
     Ok(c)
 }
 
+/// Checks a campaign's input before anything runs: the file and every scenario it names.
+pub fn check(path: &Path) -> Result<(), String> {
+    let c = load(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    for s in &c.scenarios {
+        protocol::scenario::load(&base.join(s)).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
 /// Rebuilds results.csv, the box plot and the tables from the run folders already in
 /// `out` (an interrupted campaign, or new plots): a (scenario, seed) without a
 /// summary.json counts as not run.
@@ -62,11 +74,11 @@ pub fn report(path: &Path, out: &Path) -> Result<Vec<Row>, String> {
             let outcome = std::fs::read(dir.join("summary.json"))
                 .map_err(|_| "not run".to_string())
                 .and_then(|b| serde_json::from_slice(&b).map_err(|e| format!("bad summary.json: {e}")))
-                .map(|summary| RunOutcome { summary, out_dir: dir.clone(), stats: None });
+                .map(|summary| RunOutcome { summary, out_dir: dir.clone(), stats: None, aborted: false });
             rows.push(Row { scenario: sc.name.clone(), robots: sc.robots.len(), seed, outcome });
         }
     }
-    write_outputs(out, &c.name, &rows)?;
+    write_outputs(out, &c.name, path, &rows)?;
     Ok(rows)
 }
 
@@ -86,14 +98,28 @@ pub async fn run(path: &Path, out: &Path, jobs: usize, transport: Transport) -> 
     }
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let permits = Arc::new(tokio::sync::Semaphore::new(jobs.max(1)));
+    // Ctrl-C: the runs under way stop (each hears the signal itself and writes what it
+    // has), no new run starts, and the outputs are written for what ran.
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let signals = {
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            crate::roles::stop_signal().await;
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        })
+    };
     let total = plan.len();
     let mut handles = Vec::new();
     for (i, (p, name, robots, seed)) in plan.into_iter().enumerate() {
         let permits = permits.clone();
         let dir = out.join(format!("{name}-s{seed}"));
         let multi = c.multi_process;
+        let stop = stop.clone();
         handles.push(tokio::spawn(async move {
             let _permit = permits.acquire_owned().await.expect("semaphore");
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Row { scenario: name, robots, seed, outcome: Err(NOT_RUN_INTERRUPTED.into()) };
+            }
             let o = launcher::run(RunOptions {
                 scenario: p,
                 out: Some(dir),
@@ -121,13 +147,25 @@ pub async fn run(path: &Path, out: &Path, jobs: usize, transport: Transport) -> 
     for h in handles {
         rows.push(h.await.map_err(|e| e.to_string())?);
     }
-    write_outputs(out, &c.name, &rows)?;
+    signals.abort();
+    write_outputs(out, &c.name, path, &rows)?;
     Ok(rows)
+}
+
+/// The outcome of a run a Ctrl-C kept from starting.
+const NOT_RUN_INTERRUPTED: &str = "not run: the campaign was interrupted";
+
+/// The campaign was stopped by the user: a run interrupted, or one not started for it.
+pub fn interrupted(rows: &[Row]) -> bool {
+    rows.iter().any(|r| match &r.outcome {
+        Ok(o) => o.summary.interrupted,
+        Err(e) => e == NOT_RUN_INTERRUPTED,
+    })
 }
 
 /// results.csv, the box plot, and the tables that apply: Table 2.1 (single-robot
 /// pushing) and the times by swarm size (swarm campaigns).
-fn write_outputs(out: &Path, name: &str, rows: &[Row]) -> Result<(), String> {
+fn write_outputs(out: &Path, name: &str, file: &Path, rows: &[Row]) -> Result<(), String> {
     csv::results(&out.join("results.csv"), rows)?;
     csv::timing(&out.join("timing.csv"), rows)?;
     box_plot(&out.join("times.svg"), name, rows).map_err(|e| format!("box plot: {e}"))?;
@@ -137,12 +175,12 @@ fn write_outputs(out: &Path, name: &str, rows: &[Row]) -> Result<(), String> {
         ("ch3-tables.md", ch3::tables(rows)),
         ("track.md", track_table(rows)),
     ];
-    for (file, t) in tables {
+    for (table, t) in tables {
         if let Some(t) = t {
-            std::fs::write(out.join(file), t).map_err(|e| format!("cannot write {file}: {e}"))?;
+            std::fs::write(out.join(table), t).map_err(|e| format!("cannot write {table}: {e}"))?;
         }
     }
-    Ok(())
+    report::write(out, name, Some(file), rows)
 }
 
 pub(crate) fn metric(o: &RunOutcome, k: &str) -> Option<f64> {

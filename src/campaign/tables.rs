@@ -142,6 +142,28 @@ pub fn table(rows: &[Row]) -> String {
     t
 }
 
+/// The one median of the campaign tables: the median time to every target over `rows`,
+/// a run that failed (or did not run) counted as slower than any success, so failures
+/// raise the median rather than drop out of it; `mechanics::stats::median`. "–" when
+/// half or more of the runs failed (the median is then no time), "" when no run has a
+/// time at all.
+pub(crate) const TIME_MEDIAN_HEADER: &str = "median time to all targets, a failed run counted as slowest [s]";
+
+fn time_median<'a>(rows: impl Iterator<Item = &'a Row>) -> String {
+    let mut times: Vec<f64> = rows
+        .map(|r| match &r.outcome {
+            Ok(o) if o.summary.success => metric(o, "total_time_s").unwrap_or(f64::INFINITY),
+            _ => f64::INFINITY,
+        })
+        .collect();
+    let m = median(&mut times);
+    if m.is_finite() {
+        format!("{m:.1}")
+    } else {
+        "– (half or more failed)".into()
+    }
+}
+
 fn time_table(rows: &[Row]) -> String {
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
@@ -149,26 +171,24 @@ fn time_table(rows: &[Row]) -> String {
             names.push(&r.scenario);
         }
     }
-    let mut t = String::from(
-        "| scenario | runs | success | median time to all targets, successful runs [s] | median δ, successful runs [s] |\n|---|---|---|---|---|\n",
+    let mut t = format!(
+        "| scenario | runs | success | {TIME_MEDIAN_HEADER} | δ of the successful runs, median [s] |\n|---|---|---|---|---|\n"
     );
     for n in names {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.scenario == n).collect();
         let ok: Vec<&RunOutcome> =
             mine.iter().filter_map(|r| r.outcome.as_ref().ok()).filter(|o| o.summary.success).collect();
-        let med = |mut v: Vec<f64>| if v.is_empty() { "–".to_string() } else { format!("{:.1}", median(&mut v)) };
-        let times = ok.iter().filter_map(|o| metric(o, "total_time_s")).collect();
-        let deltas = ok.iter().filter_map(|o| metric(o, "delta_s")).collect();
+        let mut deltas: Vec<f64> = ok.iter().filter_map(|o| metric(o, "delta_s")).collect();
+        let delta = if deltas.is_empty() { "–".to_string() } else { format!("{:.1}", median(&mut deltas)) };
         let done = mine.iter().filter(|r| r.outcome.is_ok()).count();
         let runs = if done == mine.len() { done.to_string() } else { format!("{done} (of {})", mine.len()) };
-        t += &format!("| {n} | {runs} | {} | {} | {} |\n", ok.len(), med(times), med(deltas));
+        t += &format!("| {n} | {runs} | {} | {} | {delta} |\n", ok.len(), time_median(mine.into_iter()));
     }
     t
 }
 
 /// Swarm campaigns (thesis Fig. 4.8): the median time to every target by swarm size,
-/// over every scenario of that size; a run that failed counts as slower than any
-/// success, so failures raise the median rather than drop out of it. None when the
+/// over every scenario of that size (the one median, [`time_median`]). None when the
 /// runs have no times or one size only.
 pub fn size_table(rows: &[Row]) -> Option<String> {
     if !rows.iter().any(|r| r.outcome.as_ref().is_ok_and(|o| metric(o, "total_time_s").is_some())) {
@@ -180,20 +200,11 @@ pub fn size_table(rows: &[Row]) -> Option<String> {
     if sizes.len() < 2 {
         return None;
     }
-    let mut t = String::from("| robots | runs | success | median time to all targets, a failed run counted as slowest [s] |\n|---|---|---|---|\n");
+    let mut t = format!("| robots | runs | success | {TIME_MEDIAN_HEADER} |\n|---|---|---|---|\n");
     for n in sizes {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.robots == n).collect();
-        let mut times: Vec<f64> = mine
-            .iter()
-            .map(|r| match &r.outcome {
-                Ok(o) if o.summary.success => metric(o, "total_time_s").unwrap_or(f64::INFINITY),
-                _ => f64::INFINITY,
-            })
-            .collect();
-        let ok = times.iter().filter(|t| t.is_finite()).count();
-        let m = median(&mut times);
-        let m = if m.is_finite() { format!("{m:.1}") } else { "– (half or more failed)".into() };
-        t += &format!("| {n} | {} | {ok} | {m} |\n", mine.len());
+        let ok = mine.iter().filter(|r| r.outcome.as_ref().is_ok_and(|o| o.summary.success)).count();
+        t += &format!("| {n} | {} | {ok} | {} |\n", mine.len(), time_median(mine.into_iter()));
     }
     Some(t)
 }
@@ -207,6 +218,7 @@ mod tests {
         // As in the runs: a failed swarm run has no total time.
         let metrics = protocol::Metrics { total_time_s: time, ..Default::default() };
         let summary = protocol::RunSummary {
+            interrupted: false,
             scenario: format!("s-{robots}"),
             seed: 1,
             success: time.is_some(),
@@ -222,7 +234,7 @@ mod tests {
             agent_events: Vec::new(),
             rejected_by_reason: Default::default(),
         };
-        let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None });
+        let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None, aborted: false });
         Row { scenario: format!("s-{robots}"), robots, seed: 1, outcome }
     }
 

@@ -68,22 +68,55 @@ pub struct RunOptions {
 #[derive(Debug, Clone)]
 pub struct RunOutcome {
     pub summary: RunSummary,
+    /// The run ended without the coordinator's word, and not by the user (a role lost,
+    /// no result in time): exit code 3.
+    pub aborted: bool,
     pub out_dir: PathBuf,
     pub stats: Option<SimStats>,
 }
 
-/// Why a run could not be carried out (as opposed to a task that failed).
+/// Why a run could not be carried out (as opposed to a task that failed): its input
+/// (exit code 2) or something else (exit code 3; [`crate::exit`]).
 #[derive(Debug)]
 pub enum LaunchError {
+    /// The scenario file.
     Scenario(ScenarioError),
-    Other(String),
+    /// Other input: flags that exclude each other, a lab or Zenoh config file.
+    Input(String),
+    /// Not the input: a router that cannot listen, a role lost, a file that cannot be
+    /// written.
+    Internal(String),
+}
+
+impl LaunchError {
+    /// The process's exit code for this error ([`crate::exit`]).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            LaunchError::Scenario(_) | LaunchError::Input(_) => crate::exit::BAD_INPUT,
+            LaunchError::Internal(_) => crate::exit::INTERNAL,
+        }
+    }
+}
+
+impl RunOutcome {
+    /// The process's exit code ([`crate::exit`]): 0 the task done, 1 it failed, 3 the run
+    /// was lost, 130 interrupted.
+    pub fn exit_code(&self) -> u8 {
+        use crate::exit::*;
+        match (self.summary.interrupted, self.aborted, self.summary.success) {
+            (true, _, _) => INTERRUPTED,
+            (false, true, _) => INTERNAL,
+            (false, false, true) => SUCCESS,
+            (false, false, false) => TASK_FAILED,
+        }
+    }
 }
 
 impl std::fmt::Display for LaunchError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             LaunchError::Scenario(e) => write!(f, "{e}"),
-            LaunchError::Other(e) => write!(f, "{e}"),
+            LaunchError::Input(e) | LaunchError::Internal(e) => write!(f, "{e}"),
         }
     }
 }
@@ -92,12 +125,12 @@ impl std::error::Error for LaunchError {}
 
 impl From<String> for LaunchError {
     fn from(s: String) -> Self {
-        LaunchError::Other(s)
+        LaunchError::Internal(s)
     }
 }
 
 fn other<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> LaunchError + '_ {
-    move |e| LaunchError::Other(format!("{what}: {e}"))
+    move |e| LaunchError::Internal(format!("{what}: {e}"))
 }
 
 /// A free TCP port on loopback (the OS picks it; we release it for the router).
@@ -131,6 +164,8 @@ struct Ran {
     /// Wall time from the first frame to the summary, s.
     wall_s: f64,
     processes: u32,
+    /// The user stopped the run before its end.
+    interrupted: bool,
 }
 
 /// Runs a scenario to its end.
@@ -142,26 +177,56 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     if opts.scenario.canonicalize().ok() != scenario_copy.canonicalize().ok() {
         std::fs::copy(&opts.scenario, &scenario_copy).map_err(other("cannot copy the scenario"))?;
     }
+    // The rest of the input, before anything starts: a bad file is exit 2, not a lost run.
+    if let Some(c) = &opts.zenoh_config {
+        let probe =
+            crate::session::BusOptions { endpoints: vec!["tcp/127.0.0.1:7447".into()], config_file: Some(c.clone()) };
+        crate::session::router_config(&probe).map_err(LaunchError::Input)?;
+    }
+    if let Some(a) = &opts.foxglove {
+        crate::live::parse_addr(a).map_err(LaunchError::Input)?;
+    }
     let run = opts.run.clone().unwrap_or_else(|| run_name(&sc.name));
-    let keys = Keys::new(&run)?;
+    let keys = Keys::new(&run).map_err(LaunchError::Input)?;
     let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
     attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
+    tracing::info!(
+        "run {run}: starting {} ({} robots, seed {}, {:?} transport{}), outputs in {}",
+        sc.name,
+        sc.robots.len(),
+        sc.seed,
+        opts.transport,
+        if opts.in_process { ", in one process" } else { "" },
+        out.display()
+    );
     let mut ran = match opts.transport {
         Transport::Zenoh => zenoh::run(&opts, &sc, &keys, &scenario_copy, recorder).await?,
         Transport::None => {
             if opts.realtime {
-                return Err(LaunchError::Other("--transport none runs lockstep only; drop --realtime".into()));
+                return Err(LaunchError::Input("--transport none runs lockstep only; drop --realtime".into()));
             }
-            let (sc, keys) = (sc.clone(), keys.clone());
-            tokio::task::spawn_blocking(move || harness(&sc, &keys, recorder))
+            let (sc, keys, progress) = (sc.clone(), keys.clone(), opts.progress);
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let signals = {
+                let stop = stop.clone();
+                tokio::spawn(async move {
+                    crate::roles::stop_signal().await;
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                })
+            };
+            let ran = tokio::task::spawn_blocking(move || harness(&sc, &keys, recorder, progress, &stop))
                 .await
-                .map_err(other("the harness thread"))??
+                .map_err(other("the harness thread"))?;
+            signals.abort();
+            ran?
         }
     };
     if let Some(l) = ran.recorder.take_live() {
         l.stop().await;
     }
-    outputs::write(&sc, &run, &out, ran)
+    let outcome = outputs::write(&sc, &run, &out, ran)?;
+    tracing::info!("run {run}: ended, {}", outcome.summary.reason);
+    Ok(outcome)
 }
 
 /// Starts a live Foxglove view on `addr`, if given, fed by the recorder.
@@ -178,14 +243,35 @@ async fn attach_live(recorder: &mut Recorder, addr: Option<&str>, root: &str) ->
     Ok(())
 }
 
-/// `--transport none`: the harness in this thread, every message into the recorder.
-fn harness(sc: &protocol::Scenario, keys: &Keys, mut recorder: Recorder) -> Result<Ran, LaunchError> {
+/// What the harness's sink says when the user stopped the run.
+const INTERRUPTED: &str = "interrupted by the user";
+
+/// `--transport none`: the harness in this thread, every message into the recorder,
+/// the progress bar fed from it; `stop` (Ctrl-C) ends the run at the next frame.
+fn harness(
+    sc: &protocol::Scenario,
+    keys: &Keys,
+    mut recorder: Recorder,
+    progress: bool,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<Ran, LaunchError> {
     let t0 = Instant::now();
-    let result = crate::harness::Harness::new(sc, keys.clone())
-        .run(&mut |k, b| recorder.record(k, b).map_err(|e| format!("recording: {e}")));
+    let bar = watch::progress_bar(progress, sc)?;
+    let result = crate::harness::Harness::new(sc, keys.clone()).run(&mut |k, b| {
+        recorder.record(k, b).map_err(|e| format!("recording: {e}"))?;
+        if k.ends_with("/frame") {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(format!("{INTERRUPTED} at t = {:.2} s", recorder.last_frame_time_s));
+            }
+            watch::show_progress(&bar, &recorder, t0);
+        }
+        Ok(())
+    });
+    bar.finish_and_clear();
     // As over Zenoh: from the first frame to the summary (the simulator's own figure).
     let wall_s = result.as_ref().map_or_else(|_| t0.elapsed().as_secs_f64(), |s| s.wall_s);
-    Ok(Ran { recorder, failure: result.err(), wall_s, processes: 1 })
+    let interrupted = result.as_ref().is_err_and(|e| e.starts_with(INTERRUPTED));
+    Ok(Ran { recorder, failure: result.err(), wall_s, processes: 1, interrupted })
 }
 
 /// The demo scenario, embedded so `pushswarm demo` needs no files.

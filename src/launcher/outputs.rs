@@ -10,6 +10,8 @@ use std::path::Path;
 pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<RunOutcome, LaunchError> {
     let (frames, last_t) = (ran.recorder.frames, ran.recorder.last_frame_time_s);
     let (trajectories, summary, stats) = ran.recorder.finish().map_err(other("finishing run.mcap"))?;
+    // Lost without the coordinator's word (and not stopped by the user): exit code 3.
+    let aborted = summary.is_none() && !ran.interrupted;
     let mut summary = match (summary, ran.failure) {
         // The coordinator's word on the task stands; a role that failed after it is
         // only logged.
@@ -29,6 +31,7 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
         }
     };
     summary.wall_time_s = ran.wall_s;
+    summary.interrupted = ran.interrupted;
     summary.processes = ran.processes;
     if let Some(s) = &stats {
         summary.metrics.simulator = Some(s.clone());
@@ -43,13 +46,14 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     if !trajectories.contact_forces.is_empty() {
         crate::plot::forces_svg(&out.join("forces.svg"), sc, &trajectories).map_err(other("plot"))?;
     }
-    Ok(RunOutcome { summary, out_dir: out.to_path_buf(), stats })
+    Ok(RunOutcome { summary, out_dir: out.to_path_buf(), stats, aborted })
 }
 
 /// The summary the launcher writes when the coordinator wrote none (it was lost, or the
 /// run could not start): failed, with the reason and how far the run got.
 fn failed_summary(sc: &Scenario, run: &str, reason: String, frames: u64, last_t: f64) -> RunSummary {
     RunSummary {
+        interrupted: false,
         run: run.to_string(),
         scenario: sc.name.clone(),
         seed: sc.seed,
@@ -86,7 +90,12 @@ pub fn table(o: &RunOutcome) -> String {
     let mut t = String::new();
     let row = |t: &mut String, k: &str, v: String| t.push_str(&format!("  {k:<12} {v}\n"));
     row(&mut t, "scenario", format!("{} (seed {})", s.scenario, s.seed));
-    row(&mut t, "result", format!("{} ({})", if s.success { "SUCCESS" } else { "FAILURE" }, s.reason));
+    let result = match (s.interrupted, s.success) {
+        (true, _) => "INTERRUPTED",
+        (false, true) => "SUCCESS",
+        (false, false) => "FAILURE",
+    };
+    row(&mut t, "result", format!("{result} ({})", s.reason));
     let reached = s.targets.iter().filter(|t| t.reached_at_s.is_some()).count();
     row(&mut t, "targets", format!("{reached}/{} reached", s.targets.len()));
     row(&mut t, "time", format!("{:.2} s simulated in {:.2} s wall, {} ticks", s.sim_time_s, s.wall_time_s, s.ticks));

@@ -44,18 +44,22 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     super::attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
     let stop = tx.clone();
     tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            let _ = stop.send(Event::Stop);
-        }
+        crate::roles::stop_signal().await;
+        let _ = stop.send(Event::Stop);
     });
     drop(tx);
     let bar = progress_bar(opts.progress, &sc)?;
     // A lab run is paced by the wall clock; this bounds a recording nobody stops.
     let wall_limit = Duration::from_secs_f64(120.0 + 10.0 * sc.time.limit_s);
-    let (failure, wall_s) = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, |_, _, _, _| Ok(None)).await?;
+    let w = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, |_, _, _, _| Ok(None)).await?;
     drop(s);
     if let Some(l) = recorder.take_live() {
         l.stop().await;
     }
-    outputs::write(&sc, keys.run(), &opts.out, Ran { recorder, failure, wall_s, processes: 0 })
+    outputs::write(
+        &sc,
+        keys.run(),
+        &opts.out,
+        Ran { recorder, failure: w.failure, wall_s: w.wall_s, processes: 0, interrupted: w.interrupted },
+    )
 }

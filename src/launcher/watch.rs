@@ -56,21 +56,62 @@ impl Watch {
     }
 }
 
-/// The console's progress bar for a run of `sc` (hidden when `show` is off).
+/// The console's progress bar for a run of `sc` (hidden when `show` is off), in the
+/// task's terms: a swarm run counts targets reached, a goto run robots at their goals;
+/// a push, team or track run shows its phase and figures alone.
 pub(super) fn progress_bar(show: bool, sc: &Scenario) -> Result<ProgressBar, LaunchError> {
-    let bar = if show { ProgressBar::new(sc.time.max_ticks()) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} ticks  {msg}")
-            .map_err(other("progress"))?
-            .progress_chars("=> "),
-    );
+    use protocol::scenario::TaskSpec;
+    let (len, template) = match &sc.task {
+        TaskSpec::Swarm { targets, .. } => (targets.len() as u64, "{spinner} [{bar:20}] {pos}/{len} targets  {msg}"),
+        TaskSpec::Goto { .. } => (sc.robots.len() as u64, "{spinner} [{bar:20}] {pos}/{len} at goal  {msg}"),
+        _ => (0, "{spinner} {msg}"),
+    };
+    let bar = if show { ProgressBar::new(len) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template(template).map_err(other("progress"))?.progress_chars("=> "));
     Ok(bar)
+}
+
+/// Every 10th frame: the bar's position and message from what `recorder` has seen
+/// (`first`: when the run's first frame came, for the speed).
+pub(super) fn show_progress(bar: &ProgressBar, recorder: &Recorder, first: Instant) {
+    if !recorder.frames.is_multiple_of(10) || bar.is_hidden() {
+        return;
+    }
+    let t = recorder.last_frame_time_s;
+    let speed = t / first.elapsed().as_secs_f64().max(1e-6);
+    let object = |id: u32| recorder.trajectories.objects.get(id as usize).and_then(|o| o.last().copied());
+    let task = match &recorder.last_task {
+        Some(protocol::TaskKind::Swarm { object: id, targets, active, .. }) => {
+            bar.set_position(*active as u64);
+            match (object(*id), targets.get(*active)) {
+                (Some(o), Some(g)) => {
+                    format!("object {:.2} m from target {}, ", (o[0] - g[0]).hypot(o[1] - g[1]), active + 1)
+                }
+                _ => String::new(),
+            }
+        }
+        Some(protocol::TaskKind::Push { robot, object: id, target, .. }) => {
+            let phase = recorder.states.get(*robot as usize).copied().flatten();
+            let phase = phase.map_or("starting".to_string(), |p| format!("{p:?}").to_lowercase());
+            let error = object(*id).map_or(String::new(), |o| {
+                let (d, a) = mechanics::kinematics::pose_error(o, *target);
+                format!(", object {d:.3} m / {:.1} deg from the target", a.to_degrees())
+            });
+            format!("{phase}, push {}{error}, ", recorder.pushes)
+        }
+        Some(protocol::TaskKind::Goto { .. }) => {
+            bar.set_position(recorder.arrived.iter().filter(|a| **a).count() as u64);
+            String::new()
+        }
+        _ => String::new(),
+    };
+    bar.set_message(format!("{task}t = {t:.1} s, {speed:.1}x real time"));
+    bar.tick();
 }
 
 /// Records and watches until the run ends; `role_ended` hears the ends of the roles the
 /// caller started (with the time of the last frame) and may end the watch with a
-/// failure. Returns why the run failed, if it did, and its wall time from the first
-/// frame to the summary, s.
+/// failure.
 pub(super) async fn watch(
     rx: &mut mpsc::UnboundedReceiver<Event>,
     recorder: &mut Recorder,
@@ -78,10 +119,10 @@ pub(super) async fn watch(
     bar: &ProgressBar,
     wall_limit: Duration,
     mut role_ended: impl FnMut(&mut Watch, f64, String, Result<(), String>) -> Result<Option<String>, LaunchError>,
-) -> Result<(Option<String>, f64), LaunchError> {
-    let n = recorder.arrived.len();
+) -> Result<Watched, LaunchError> {
     let deadline = Instant::now() + wall_limit;
     let mut w = Watch::default();
+    let mut interrupted = false;
     let failure = loop {
         let ev = match tokio::time::timeout_at(w.wait_until(deadline).into(), rx.recv()).await {
             Ok(Some(ev)) => ev,
@@ -100,16 +141,7 @@ pub(super) async fn watch(
                 recorder.record(&k, &b).map_err(other("recording"))?;
                 if k.ends_with("/frame") {
                     let first = *w.first_frame.get_or_insert_with(Instant::now);
-                    if recorder.frames.is_multiple_of(10) {
-                        bar.set_position(recorder.frames);
-                        let el = first.elapsed().as_secs_f64().max(1e-6);
-                        let at_goal = recorder.arrived.iter().filter(|a| **a).count();
-                        bar.set_message(format!(
-                            "t = {:.1} s, {:.0} ticks/s, {at_goal}/{n} at goal",
-                            recorder.last_frame_time_s,
-                            recorder.frames as f64 / el
-                        ));
-                    }
+                    show_progress(bar, recorder, first);
                 }
                 if recorder.summary.is_some() && w.summary_at.is_none() {
                     w.summary_at = Some(Instant::now());
@@ -137,7 +169,8 @@ pub(super) async fn watch(
                 }
             }
             Event::Stop if w.summary_at.is_none() => {
-                break Some(format!("stopped by the user at t = {:.2} s", recorder.last_frame_time_s))
+                interrupted = true;
+                break Some(format!("interrupted by the user at t = {:.2} s", recorder.last_frame_time_s));
             }
             Event::Stop => break None,
         }
@@ -145,7 +178,18 @@ pub(super) async fn watch(
     bar.finish_and_clear();
     let wall_s = match (w.first_frame, w.summary_at) {
         (Some(a), Some(b)) => (b - a).as_secs_f64(),
+        (Some(a), None) => a.elapsed().as_secs_f64(),
         _ => 0.0,
     };
-    Ok((failure, wall_s))
+    Ok(Watched { failure, wall_s, interrupted })
+}
+
+/// How a watch ended.
+pub(super) struct Watched {
+    /// Why the run failed, if it did.
+    pub failure: Option<String>,
+    /// From the first frame to the summary, s.
+    pub wall_s: f64,
+    /// Stopped by the user ([`Event::Stop`]) before the summary.
+    pub interrupted: bool,
 }

@@ -52,11 +52,11 @@ enum Plant {
 impl Plant {
     fn of(opts: &RunOptions, sc: &Scenario, out: &Path) -> Result<Plant, LaunchError> {
         if opts.virtual_lab && opts.lab.is_some() {
-            return Err(LaunchError::Other("--virtual-lab and --lab exclude each other".into()));
+            return Err(LaunchError::Input("--virtual-lab and --lab exclude each other".into()));
         }
         if let Some(l) = &opts.lab {
-            let lab = bridge::Lab::load(l).map_err(|e| LaunchError::Other(e.to_string()))?;
-            lab.check(sc)?;
+            let lab = bridge::Lab::load(l).map_err(|e| LaunchError::Input(e.to_string()))?;
+            lab.check(sc).map_err(LaunchError::Input)?;
             return Ok(Plant::Lab(l.clone()));
         }
         if !opts.virtual_lab {
@@ -98,7 +98,7 @@ pub(super) async fn run(
     let out = scenario_copy.parent().unwrap_or(Path::new("."));
     let plant = Plant::of(opts, sc, out)?;
     if plant.is_lab() && opts.in_process {
-        return Err(LaunchError::Other(
+        return Err(LaunchError::Input(
             "a lab run (--lab, --virtual-lab) runs one process per role; drop --in-process".into(),
         ));
     }
@@ -108,6 +108,16 @@ pub(super) async fn run(
     let router = bus::router(&bus_opts).await.map_err(other("router"))?;
     let rec_session = bus::client(&bus_opts).await.map_err(other("recorder session"))?;
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
+    let (stop_roles, stop) = tokio::sync::watch::channel(false);
+    let roles_handle = Roles { tx: tx.clone(), stop, running: Default::default() };
+    // Ctrl-C, SIGTERM or SIGHUP: the watch ends as interrupted, the roles are stopped.
+    let signals = {
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            crate::roles::stop_signal().await;
+            let _ = tx.send(Event::Stop);
+        })
+    };
     let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample)
         .await
         .map_err(other("recorder subscription"))?;
@@ -127,7 +137,7 @@ pub(super) async fn run(
         spawn_in_process(sc, keys, &bus_opts, clock, &tx).await?;
     } else {
         processes = 3 + n as u32 + u32::from(matches!(plant, Plant::VirtualLab { .. }));
-        spawn_processes(&exe, &common, sc, scenario_copy, &plant, &tx)?;
+        spawn_processes(&exe, &common, sc, scenario_copy, &plant, &roles_handle)?;
     }
     let mut restarts_left: Vec<usize> =
         (0..n as u32).map(|r| if opts.in_process { 0 } else { scheduled_restarts(sc, r) }).collect();
@@ -148,7 +158,7 @@ pub(super) async fn run(
                 bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
                 if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
                     *left -= 1;
-                    spawn_agent(&exe, &common, id, &tx)?;
+                    spawn_agent(&exe, &common, id, &roles_handle)?;
                     roles += 1;
                     processes += 1;
                 }
@@ -167,7 +177,13 @@ pub(super) async fn run(
         Ok(None)
     })
     .await;
-    let (failure, wall_s) = watched?;
+    signals.abort();
+    let watched = watched?;
+    if watched.failure.is_some() {
+        // Interrupted, or lost: stop whatever of the run is still up.
+        let _ = stop_roles.send(true);
+        roles_handle.ended(TERM_GRACE + Duration::from_secs(1)).await;
+    }
     if let Plant::VirtualLab { report, .. } = &plant {
         // The virtual lab ends once the bridge has left; its report is then final.
         let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
@@ -190,28 +206,83 @@ pub(super) async fn run(
     // Let the roles see the summary and leave; children left over are killed on drop.
     drop(rec_session);
     drop(router);
-    Ok(Ran { recorder, failure, wall_s, processes })
+    Ok(Ran { recorder, failure: watched.failure, wall_s: watched.wall_s, processes, interrupted: watched.interrupted })
 }
 
-/// Starts one role process, reporting its end into `tx`.
-fn spawn_role(
-    exe: &Path,
-    name: String,
-    args: Vec<String>,
-    tx: &mpsc::UnboundedSender<Event>,
-) -> Result<(), LaunchError> {
-    let mut child = tokio::process::Command::new(exe)
-        .args(&args)
+/// Where the role processes report their ends, and how they are told to stop.
+#[derive(Clone)]
+struct Roles {
+    tx: mpsc::UnboundedSender<Event>,
+    /// Set to true: every role process gets SIGTERM (a bridge stops its robots on it),
+    /// and SIGKILL if it is still there [`TERM_GRACE`] later.
+    stop: tokio::sync::watch::Receiver<bool>,
+    /// One clone per role process still running (its waiting task holds it).
+    running: std::sync::Arc<()>,
+}
+
+impl Roles {
+    /// Waits until every role process has ended, at most `limit`.
+    async fn ended(&self, limit: Duration) {
+        let until = Instant::now() + limit;
+        while std::sync::Arc::strong_count(&self.running) > 1 && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+}
+
+/// How long a role process has to leave after SIGTERM.
+const TERM_GRACE: Duration = Duration::from_secs(3);
+
+/// Sends SIGTERM to process `pid`.
+fn terminate(pid: Option<u32>) {
+    #[cfg(unix)]
+    if let Some(pid) = pid.and_then(|p| i32::try_from(p).ok()) {
+        // SAFETY: kill(2) takes no pointers; the pid is our own child's, which we have
+        // not reaped yet (its wait is what this task is doing), so it names that child.
+        unsafe {
+            libc::kill(pid, libc::SIGTERM);
+        }
+    }
+}
+
+/// Starts one role process, reporting its end into `roles.tx`. Each role is in a
+/// process group of its own, so a Ctrl-C on the terminal reaches the launcher alone,
+/// which stops the roles itself (and writes the outputs).
+fn spawn_role(exe: &Path, name: String, args: Vec<String>, roles: &Roles) -> Result<(), LaunchError> {
+    let mut cmd = tokio::process::Command::new(exe);
+    cmd.args(&args)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
         // Fewer Zenoh threads per process: 20 processes share 2 cores.
         .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
-        .kill_on_drop(true)
-        .spawn()
-        .map_err(other(&format!("cannot start {name}")))?;
-    let tx = tx.clone();
+        // The roles' start-up and shutdown lines would tear the progress bar: warnings
+        // only, unless the user asked for more.
+        .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn,zenoh=error".into()))
+        .kill_on_drop(true);
+    #[cfg(unix)]
+    cmd.process_group(0);
+    let mut child = cmd.spawn().map_err(other(&format!("cannot start {name}")))?;
+    let (tx, mut stop, running) = (roles.tx.clone(), roles.stop.clone(), roles.running.clone());
     tokio::spawn(async move {
-        let r = match child.wait().await {
+        let _running = running;
+        let ended = tokio::select! {
+            s = child.wait() => Some(s),
+            _ = stop.wait_for(|s| *s) => None,
+        };
+        let status = match ended {
+            Some(s) => s,
+            None => {
+                terminate(child.id());
+                match tokio::time::timeout(TERM_GRACE, child.wait()).await {
+                    Ok(s) => s,
+                    Err(_) => {
+                        let _ = child.kill().await;
+                        child.wait().await
+                    }
+                }
+            }
+        };
+        let r = match status {
             Ok(s) if s.success() => Ok(()),
             Ok(s) => Err(format!("exited with {s}")),
             Err(e) => Err(e.to_string()),
@@ -221,10 +292,10 @@ fn spawn_role(
     Ok(())
 }
 
-fn spawn_agent(exe: &Path, common: &[String], id: u32, tx: &mpsc::UnboundedSender<Event>) -> Result<(), LaunchError> {
+fn spawn_agent(exe: &Path, common: &[String], id: u32, roles: &Roles) -> Result<(), LaunchError> {
     let mut args = vec!["agent".into(), "--id".into(), id.to_string()];
     args.extend(common.iter().cloned());
-    spawn_role(exe, format!("agent {id}"), args, tx)
+    spawn_role(exe, format!("agent {id}"), args, roles)
 }
 
 /// One OS process per role, each reporting its end into `tx`.
@@ -234,7 +305,7 @@ fn spawn_processes(
     sc: &Scenario,
     scenario_copy: &Path,
     plant: &Plant,
-    tx: &mpsc::UnboundedSender<Event>,
+    tx: &Roles,
 ) -> Result<(), LaunchError> {
     let seed = sc.seed.to_string();
     let file = scenario_copy.display().to_string();
