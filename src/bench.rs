@@ -164,26 +164,52 @@ pub async fn all(scenarios: &Path, quick: bool) -> Result<String, String> {
         eprintln!("mpc p={horizon}: {med:.0} µs (p99 {p99:.0})");
     }
     let tmp = std::env::temp_dir().join(format!("pushswarm-bench-{}", std::process::id()));
-    let goto20 = scenarios.join("goto-20.toml");
     let repeats = if quick { 1 } else { 3 };
-    use crate::Transport;
-    let layouts = [
-        (true, Transport::None, "no transport (the harness: 1 thread)"),
-        (true, Transport::Zenoh, "in-process (1 OS process, 23 Zenoh sessions)"),
-        (false, Transport::Zenoh, "multi-process (23 OS processes)"),
-    ];
-    for (in_process, transport, how) in layouts {
-        let [tps, rtf, rtt, p99] = lockstep(&goto20, in_process, transport, repeats, None, &tmp).await?;
-        out += &format!("| goto-20 lockstep, {how}: ticks/s | {tps:.0} |\n");
-        out += &format!("| goto-20 lockstep, {how}: real-time factor | {rtf:.1}x |\n");
-        out += &format!("| goto-20 lockstep, {how}: frame → all 20 commands | {rtt:.2} ms (p99 {p99:.2} ms) |\n");
-        eprintln!("{how}: {tps:.0} ticks/s, {rtf:.1}x, rtt {rtt:.2} ms");
-    }
+    out += &layouts_table(scenarios, repeats, &tmp).await?;
     let [_, _, rtt1, p991] =
-        lockstep(&scenarios.join("goto-1.toml"), false, Transport::Zenoh, repeats, None, &tmp).await?;
-    out += &format!("| goto-1 lockstep, multi-process: frame → command round trip (sim → router → agent → router → sim) | {rtt1:.2} ms (p99 {p991:.2} ms) |\n");
+        lockstep(&scenarios.join("goto-1.toml"), false, crate::Transport::Zenoh, repeats, None, &tmp).await?;
+    out += &format!("\ngoto-1 lockstep, multi-process: frame → command round trip (sim → router → agent → router → sim): {rtt1:.2} ms (p99 {p991:.2} ms)\n");
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(out)
+}
+
+/// The 20-robot runs in every layout, side by side in one table: real-time factor and
+/// frame → every command (medians of `repeats` runs each, from this one invocation), and
+/// the multi-process run's ratio to the in-process one.
+async fn layouts_table(scenarios: &Path, repeats: usize, tmp: &Path) -> Result<String, String> {
+    use crate::Transport;
+    let layouts = [(true, Transport::None), (true, Transport::Zenoh), (false, Transport::Zenoh)];
+    let mut t = String::from(
+        "\n| 20 robots, lockstep | no transport (the harness: 1 thread) | in-process (1 OS process, 23 Zenoh sessions) | multi-process (23 OS processes) | multi-process / in-process |\n|---|---|---|---|---|\n",
+    );
+    for file in ["goto-20.toml", "thesis/ch4-ellipse-20.toml"] {
+        let path = scenarios.join(file);
+        let mut cols = Vec::new();
+        for (in_process, transport) in layouts {
+            let r = lockstep(&path, in_process, transport, repeats, None, tmp).await?;
+            eprintln!("{file} {transport:?} in-process {in_process}: {:.1}x, rtt {:.2} ms", r[1], r[2]);
+            cols.push(r);
+        }
+        let name = file.trim_end_matches(".toml").rsplit('/').next().unwrap_or(file);
+        t += &format!(
+            "| {name}: real-time factor | {:.1}x | {:.1}x | {:.1}x | {:.2} |\n",
+            cols[0][1],
+            cols[1][1],
+            cols[2][1],
+            cols[2][1] / cols[1][1]
+        );
+        t += &format!(
+            "| {name}: frame → every command, median (p99) | {:.2} ms ({:.2}) | {:.2} ms ({:.2}) | {:.2} ms ({:.2}) | {:.2} |\n",
+            cols[0][2],
+            cols[0][3],
+            cols[1][2],
+            cols[1][3],
+            cols[2][2],
+            cols[2][3],
+            cols[2][2] / cols[1][2]
+        );
+    }
+    Ok(t)
 }
 
 /// Median and p99 wall time of one LTV MPC step (µs): a robot pushing along an S-curve

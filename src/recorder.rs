@@ -244,7 +244,7 @@ impl Recorder {
     }
 
     /// One scene message into the file and the live view.
-    fn scene_out(&mut self, t: u64, s: &serde_json::Value) -> Result<(), Error> {
+    fn scene_out(&mut self, t: u64, s: &impl serde::Serialize) -> Result<(), Error> {
         let bytes = serde_json::to_vec(s)?;
         self.write(self.scene, t, &bytes)?;
         if let Some(l) = &mut self.live {

@@ -190,7 +190,7 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     let keys = Keys::new(&run).map_err(LaunchError::Input)?;
     let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
     attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
-    tracing::info!(
+    tracing::debug!(
         "run {run}: starting {} ({} robots, seed {}, {:?} transport{}), outputs in {}",
         sc.name,
         sc.robots.len(),
@@ -225,7 +225,7 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
         l.stop().await;
     }
     let outcome = outputs::write(&sc, &run, &out, ran)?;
-    tracing::info!("run {run}: ended, {}", outcome.summary.reason);
+    tracing::debug!("run {run}: ended, {}", outcome.summary.reason);
     Ok(outcome)
 }
 

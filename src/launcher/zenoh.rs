@@ -1,4 +1,4 @@
-//! A run over Zenoh: the run's router on loopback (or `--listen`), a recorder session,
+//! A run over Zenoh: the run's router on loopback (or `--listen`), the recorder on it,
 //! every role as an OS process of its own (or all in this process with `--in-process`),
 //! and the event loop that records, shows progress and waits for the summary.
 //!
@@ -106,7 +106,10 @@ pub(super) async fn run(
     let clock = if realtime { Clock::Realtime } else { Clock::Lockstep };
 
     let router = bus::router(&bus_opts).await.map_err(other("router"))?;
-    let rec_session = bus::client(&bus_opts).await.map_err(other("recorder session"))?;
+    // The recorder subscribes on the router's own session: every message reaches it
+    // without a second hop over loopback TCP (and the router's links carry a quarter
+    // fewer messages per tick).
+    let rec_session = router.clone();
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
     let (stop_roles, stop) = tokio::sync::watch::channel(false);
     let roles_handle = Roles { tx: tx.clone(), stop, running: Default::default() };
@@ -204,6 +207,10 @@ pub(super) async fn run(
         }
     }
     // Let the roles see the summary and leave; children left over are killed on drop.
+    // The recorder's subscriptions first: the router then stops routing to them before
+    // it closes (closing under them logs data for undeclared key expressions).
+    drop(_rec_sub);
+    drop(_alive_sub);
     drop(rec_session);
     drop(router);
     Ok(Ran { recorder, failure: watched.failure, wall_s: watched.wall_s, processes, interrupted: watched.interrupted })

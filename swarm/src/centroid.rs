@@ -115,10 +115,11 @@ const NEGLIGIBLE: f64 = 25.0;
 
 /// The quadrature's error target relative to the cell's mass (as the first pass of the
 /// rule estimates it), and its floor per unit area. With the forced splits above, the
-/// centroid is then within a nanometre (`centroid_tolerance` in the tests); the floor
-/// alone, the target before, made the coverage step 2–7× slower for nothing a robot
-/// can follow.
-const REL_TOL: f64 = 1e-6;
+/// centroid is then within 10 nm and the mass within 1e-8 of its own (`centroid_tolerance`
+/// and the large-cell test): five orders below the motion capture's 1 mm, which is all a
+/// robot can follow. A target of 1e-6 made the centroid good to a nanometre at 2.4× the
+/// cost of the whole coverage step, and the floor alone, the target before, 2–7× more.
+const REL_TOL: f64 = 1e-4;
 const ABS_TOL: f64 = 1e-9;
 
 /// Clips a convex polygon to an axis-aligned box.
@@ -219,11 +220,12 @@ mod tests {
     fn a_gaussian_over_a_large_cell_gives_its_mean() {
         let g = Gaussian { center: [0.3, -0.2], sigma_x: 0.1, sigma_y: 0.05, theta: 0.9 };
         let c = centroid(&square(-3.0, -3.0, 6.0), &g).unwrap();
-        assert!((c[0] - 0.3).abs() < 1e-9 && (c[1] + 0.2).abs() < 1e-9, "{c:?}");
+        assert!((c[0] - 0.3).abs() < 1e-9 && (c[1] + 0.2).abs() < 1e-9, "{c:?}: {:e}", (c[0] - 0.3).hypot(c[1] + 0.2));
         // Its mass is the Gaussian's integral π/√det B.
         let (a, b, cc) = g.b();
         let m = moments(&square(-3.0, -3.0, 6.0), &g).mass;
-        assert!((m - std::f64::consts::PI / (a * cc - b * b).sqrt()).abs() < 1e-9 * m);
+        let want = std::f64::consts::PI / (a * cc - b * b).sqrt();
+        assert!((m - want).abs() < 1e-8 * m, "{m} vs {want}: {:e}", (m - want).abs() / m);
     }
 
     /// A cell cut by Q: the half-plane x ≥ 0 of an axis-aligned Gaussian centred at 0.
@@ -304,7 +306,7 @@ mod tests {
             let c = centroid(&[[x0, y0], [x1, y0], [x1, y1], [x0, y1]], &g).unwrap();
             let want = [simpson(x0, x1, 0.1), simpson(y0, y1, 0.075)];
             let e = (c[0] - want[0]).hypot(c[1] - want[1]);
-            assert!(e < 1e-9, "cell x {x0}..{x1}, y {y0}..{y1}: {c:?} vs {want:?} ({e:e} m)");
+            assert!(e < 1e-8, "cell x {x0}..{x1}, y {y0}..{y1}: {c:?} vs {want:?} ({e:e} m)");
         }
     }
 }
