@@ -1,4 +1,4 @@
-//! examples/python/watch_frames.py, the eclipse-zenoh example in the README, watches a
+//! examples/python/watch_frames.py, the eclipse-zenoh example in docs/lab.md, watches a
 //! real run (issue 14, item 7): it connects to the run's router, decodes the JSON frames
 //! and prints every robot's pose; the poses it prints are the scenario's robot where it
 //! starts and then moving.
