@@ -18,9 +18,12 @@ pub async fn router(opts: &BusOptions) -> Result<Session, Error> {
     Ok(session::open(session::router_config(opts)?).await?)
 }
 
-/// A publisher for lockstep traffic: reliable, never dropped, sent without batching delay.
+/// A publisher for lockstep traffic: reliable, never dropped. Not `express`: Zenoh then
+/// batches messages only when a link is backed up (adaptive batching, no delay on an idle
+/// link), and in a 20-robot run, where twenty commands reach the router within a
+/// fraction of a millisecond, that saves a write and a wake-up per message.
 pub async fn publisher(s: &Session, key: String) -> Result<zenoh::pubsub::Publisher<'static>, Error> {
-    s.declare_publisher(key).congestion_control(CongestionControl::Block).express(true).await
+    s.declare_publisher(key).congestion_control(CongestionControl::Block).await
 }
 
 /// Forwards every sample on `key` as `(key, payload)` into `tx`.
