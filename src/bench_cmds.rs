@@ -2,7 +2,7 @@
 //! `bench-mpc` and `line-tracking` print what `pushswarm::bench` and
 //! `pushswarm::line_tracking` measure.
 
-use crate::commands::fail;
+use crate::exit::bad_input;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -20,7 +20,7 @@ pub fn line_tracking(offset: f64, out: &Path, condensed: bool) -> ExitCode {
     let runs = crate::line_tracking::all(offset, solver);
     print!("{}", crate::line_tracking::table(&runs));
     if let Err(e) = std::fs::create_dir_all(out) {
-        return fail(e);
+        return bad_input(e);
     }
     let svg = out.join("line-tracking.svg");
     match crate::line_tracking::svg(&svg, &runs) {
@@ -28,7 +28,7 @@ pub fn line_tracking(offset: f64, out: &Path, condensed: bool) -> ExitCode {
             println!("figure: {}", svg.display());
             ExitCode::SUCCESS
         }
-        Err(e) => fail(e),
+        Err(e) => bad_input(e),
     }
 }
 

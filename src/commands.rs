@@ -3,13 +3,9 @@
 //! virtual lab. Each returns the process's exit code ([`crate::exit`]): 0 success, 1 a
 //! negative result (no plan, a replay that differs), 2 bad input, 3 another error.
 
+use crate::exit::bad_input;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-/// Prints `error: ...` and gives exit code 2 (bad input).
-pub fn fail(e: impl std::fmt::Display) -> ExitCode {
-    crate::exit::bad_input(e)
-}
 
 /// `pushswarm simulator --virtual-lab`: serves the lab (a lab file's addresses, or
 /// the default loopback lab) until its clients leave, Ctrl-C or `for_s`.
@@ -22,7 +18,7 @@ pub async fn virtual_lab(
     let lab = match lab {
         Some(p) => match bridge::Lab::load(p) {
             Ok(l) => l,
-            Err(e) => return fail(e),
+            Err(e) => return bad_input(e),
         },
         None => bridge::Lab::loopback(&sc, crate::roles::virtual_lab_node::DEFAULT_BASE_PORT),
     };
@@ -35,7 +31,7 @@ pub async fn virtual_lab(
             );
             ExitCode::SUCCESS
         }
-        Err(e) => fail(e),
+        Err(e) => bad_input(e),
     }
 }
 
@@ -51,16 +47,16 @@ pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
 pub fn plan(path: &Path, from: Option<[f64; 3]>) -> ExitCode {
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(e),
     };
     let protocol::scenario::TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = sc.task
     else {
-        return fail(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));
+        return bad_input(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));
     };
     let stopwatch = mechanics::timing::Stopwatch::new(Some(crate::wall_clock));
     let mut solo = match agent::solo::Solo::new(robot, object, &sc, (tolerance_m, heading_tolerance_rad), stopwatch) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(e),
     };
     let from = from.unwrap_or(sc.objects[object as usize].pose);
     let (plan, took) = stopwatch.time(|| solo.debug_plan(from, target));
@@ -89,7 +85,7 @@ pub fn plan(path: &Path, from: Option<[f64; 3]>) -> ExitCode {
 pub fn replay(mcap: &Path, robot: Option<u32>, scenario: Option<&Path>) -> ExitCode {
     let scenario = match scenario.map(protocol::scenario::load).transpose() {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(e),
     };
     match crate::replay::replay(mcap, &crate::replay::ReplayOptions { robot, scenario }) {
         Ok(r) => {
@@ -109,7 +105,7 @@ pub fn replay(mcap: &Path, robot: Option<u32>, scenario: Option<&Path>) -> ExitC
                 (None, false) => ExitCode::from(1),
             }
         }
-        Err(e) => fail(e),
+        Err(e) => bad_input(e),
     }
 }
 
@@ -132,15 +128,15 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(e),
     };
     let TaskSpec::Team(t) = &sc.task else {
-        return fail(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
+        return bad_input(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
     };
     let mhd_form = match form {
         "angle" => MhdForm::Angle,
         "cosine" => MhdForm::Cosine,
-        other => return fail(format!("--mhd {other:?}: \"angle\" or \"cosine\"")),
+        other => return bad_input(format!("--mhd {other:?}: \"angle\" or \"cosine\"")),
     };
     let o = &sc.objects[t.object as usize];
     let ls = team::limit_surface(o);
@@ -211,27 +207,27 @@ pub fn team_optimise(
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
-        Err(e) => return fail(e),
+        Err(e) => return bad_input(e),
     };
     let TaskSpec::Team(t) = &sc.task else {
-        return fail(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
+        return bad_input(format!("{}: not a team scenario (task.mode must be \"team\")", path.display()));
     };
     if !(4..=720).contains(&grid) || !(1..=1000).contains(&polish) {
-        return fail(format!("--grid {grid} must be in 4..=720 and --polish {polish} in 1..=1000"));
+        return bad_input(format!("--grid {grid} must be in 4..=720 and --polish {polish} in 1..=1000"));
     }
     let effort_ok = effort.is_finite() && effort > 0.0 && effort <= 1e3;
     let clearance_ok = clearance_m.is_finite() && (0.0..=1.0).contains(&clearance_m);
     let slip_ok = slip_rad.is_finite() && (0.0..=1.0).contains(&slip_rad);
     let gap_ok = min_gap_rad.is_finite() && (0.0..=std::f64::consts::PI).contains(&min_gap_rad);
     if !(effort_ok && clearance_ok && slip_ok && gap_ok) {
-        return fail(format!(
+        return bad_input(format!(
             "--effort {effort} must be in (0, 1000], --clearance-m {clearance_m} in [0, 1], --slip-rad {slip_rad} in [0, 1] and --min-gap-rad {min_gap_rad} in [0, π]"
         ));
     }
     let n = t.contacts.len();
     let size = mechanics::grasp::optimise::grid_size(grid, n);
     if n > 4 || size > 5e6 {
-        return fail(format!(
+        return bad_input(format!(
             "{n} robots on a grid of {grid}: {size:.3e} placements; the global search takes at most 4 robots and 5e6 placements (use a coarser --grid)"
         ));
     }

@@ -67,6 +67,11 @@ fn load(path: &std::path::Path, seed: Option<u64>) -> Result<protocol::Scenario,
     protocol::scenario::load_with_seed(path, seed).map_err(exit::bad_input)
 }
 
+/// A scenario role's input, checked before it starts: its scenario and its bus.
+fn role_inputs(scenario: &cli::ScenarioArgs, bus: &Bus) -> Result<(protocol::Scenario, BusOptions), ExitCode> {
+    Ok((load(&scenario.scenario, scenario.seed)?, bus_opts(bus)?))
+}
+
 /// A role process: logs its start and its end (info), and exits 0 or 3 (a role's input
 /// was checked before). One worker thread is plenty beside Zenoh's own.
 fn role<F, T>(what: &str, details: String, f: F) -> ExitCode
@@ -179,9 +184,9 @@ fn dispatch(cmd: Cmd) -> ExitCode {
         Cmd::Simulator { run: None, .. } => exit::bad_input("simulator: --run is required (or --virtual-lab)"),
         Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, realtime, .. } => {
             let bus = Bus { run, connect, zenoh_config, realtime };
-            let (sc, opts) = match (load(&scenario.scenario, scenario.seed), bus_opts(&bus)) {
-                (Ok(sc), Ok(o)) => (sc, o),
-                (Err(c), _) | (_, Err(c)) => return c,
+            let (sc, opts) = match role_inputs(&scenario, &bus) {
+                Ok(x) => x,
+                Err(c) => return c,
             };
             role("simulator", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
                 let keys = Keys::new(&bus.run)?;
@@ -190,9 +195,9 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             })
         }
         Cmd::Bridge { scenario, lab, stamp_frames, bus } => {
-            let (sc, opts) = match (load(&scenario.scenario, scenario.seed), bus_opts(&bus)) {
-                (Ok(sc), Ok(o)) => (sc, o),
-                (Err(c), _) | (_, Err(c)) => return c,
+            let (sc, opts) = match role_inputs(&scenario, &bus) {
+                Ok(x) => x,
+                Err(c) => return c,
             };
             let lab = match bridge::Lab::load(&lab) {
                 Ok(l) => l,
@@ -206,9 +211,9 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             })
         }
         Cmd::Coordinator { scenario, bus } => {
-            let (sc, opts) = match (load(&scenario.scenario, scenario.seed), bus_opts(&bus)) {
-                (Ok(sc), Ok(o)) => (sc, o),
-                (Err(c), _) | (_, Err(c)) => return c,
+            let (sc, opts) = match role_inputs(&scenario, &bus) {
+                Ok(x) => x,
+                Err(c) => return c,
             };
             role("coordinator", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
                 let keys = Keys::new(&bus.run)?;

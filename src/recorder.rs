@@ -131,7 +131,8 @@ pub struct Recorder {
     last_flush: Instant,
     /// The newest task (the progress bar reads its targets).
     pub last_task: Option<protocol::TaskKind>,
-    /// Each robot's newest state, and the pushes its newest report counts.
+    /// Each robot's newest state (the progress bar counts those `Arrived`), and the
+    /// pushes its newest report counts.
     pub states: Vec<Option<protocol::AgentState>>,
     pub pushes: u32,
     pub trajectories: Trajectories,
@@ -141,8 +142,6 @@ pub struct Recorder {
     pub last_frame_time_s: f64,
     /// The ticks of the frames recorded (a recorder may join a run at any tick).
     frame_seqs: protocol::SeqWindow,
-    /// Robots whose newest status says they are done (`arrived`).
-    pub arrived: Vec<bool>,
     pub rejected: protocol::RejectCounter,
     /// The live view, fed what the file gets (and the static scene again every second,
     /// for viewers that connect late).
@@ -209,7 +208,6 @@ impl Recorder {
             frames: 0,
             last_frame_time_s: 0.0,
             frame_seqs: Default::default(),
-            arrived: vec![false; scenario.robots.len()],
             states: vec![None; scenario.robots.len()],
             pushes: 0,
             rejected: Default::default(),
@@ -392,9 +390,6 @@ impl Recorder {
                 self.scene_out(t, &scene::density(&d))?;
             }
             Decoded::Status(s) => {
-                if let Some(a) = self.arrived.get_mut(s.robot as usize) {
-                    *a = s.state == protocol::AgentState::Arrived;
-                }
                 if let Some(st) = self.states.get_mut(s.robot as usize) {
                     *st = Some(s.state);
                 }

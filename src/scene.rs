@@ -72,7 +72,7 @@ struct Rgba {
     a: f64,
 }
 
-#[derive(Serialize, Clone, Copy)]
+#[derive(Serialize, Clone, Copy, Default)]
 struct Stamp {
     sec: u64,
     nsec: u64,
@@ -115,10 +115,10 @@ struct Arrow {
 
 #[derive(Serialize, Default)]
 struct Entity {
-    timestamp: Option<Stamp>,
+    timestamp: Stamp,
     frame_id: &'static str,
     id: String,
-    lifetime: Option<Stamp>,
+    lifetime: Stamp,
     frame_locked: bool,
     metadata: [u8; 0],
     arrows: Vec<Arrow>,
@@ -172,13 +172,7 @@ fn line_loop(points: &[P2], z: f64, color: Rgba, thickness: f64) -> Line {
 }
 
 fn entity(id: &str, t: f64) -> Entity {
-    Entity {
-        timestamp: Some(stamp(t)),
-        frame_id: "world",
-        id: id.to_string(),
-        lifetime: Some(Stamp { sec: 0, nsec: 0 }),
-        ..Default::default()
-    }
+    Entity { timestamp: stamp(t), frame_id: "world", id: id.to_string(), ..Default::default() }
 }
 
 /// The static part: arena outline and obstacles.

@@ -33,6 +33,11 @@ fn base(opts: &BusOptions) -> Result<zenoh::Config, String> {
     Ok(c)
 }
 
+/// Checks that a Zenoh config file reads and parses (before anything starts with it).
+pub fn check_config(p: &Path) -> Result<(), String> {
+    load(p).map(|_| ())
+}
+
 fn load(p: &Path) -> Result<zenoh::Config, String> {
     zenoh::Config::from_file(p).map_err(|e| format!("zenoh config {}: {e}", p.display()))
 }

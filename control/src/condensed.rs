@@ -175,6 +175,16 @@ impl LtvMpc {
     }
 }
 
+/// The tests' plant: a unicycle state [x, y, θ, v, ω] driven by one 0.1 s step of (v, ω).
+#[cfg(test)]
+fn drive(x: &mut [f64; 5], v: f64, omega: f64) {
+    let mut pose = [x[0], x[1], x[2]];
+    mechanics::kinematics::advance_unicycle(&mut pose, v, omega, 0.1, 10);
+    x[..3].copy_from_slice(&pose);
+    x[3] = v;
+    x[4] = omega;
+}
+
 /// The bench's problem: an S-curve under the pushing constraint, six obstacles beside it.
 #[cfg(test)]
 fn bench_problem() -> (crate::reference::Trajectory, Vec<crate::ltv_mpc::DiscObstacle>) {
@@ -189,7 +199,7 @@ fn bench_problem() -> (crate::reference::Trajectory, Vec<crate::ltv_mpc::DiscObs
 
 #[cfg(test)]
 mod tests {
-    use super::bench_problem;
+    use super::{bench_problem, drive};
     use crate::ltv_mpc::{LtvMpc, MpcParams, PushConstraint};
 
     /// On the bench's problems (an S-curve under the pushing constraint, six obstacles
@@ -209,11 +219,7 @@ mod tests {
             for (i, u) in theirs.iter().enumerate() {
                 worst = worst.max((ours.z[2 * i] - u[0]).abs()).max((ours.z[2 * i + 1] - u[1]).abs());
             }
-            let mut pose = [x[0], x[1], x[2]];
-            mechanics::kinematics::advance_unicycle(&mut pose, out.v, out.omega, 0.1, 10);
-            x[..3].copy_from_slice(&pose);
-            x[3] = out.v;
-            x[4] = out.omega;
+            drive(&mut x, out.v, out.omega);
         }
         // Clarabel stops at 1e-6 tolerances; u is in m/s² and rad/s².
         assert!(worst < 1e-3, "largest input difference {worst}");
@@ -224,7 +230,7 @@ mod tests {
 /// condensed solution is the better one: its cost is lower and it violates nothing.
 #[cfg(test)]
 mod optimality {
-    use super::bench_problem;
+    use super::{bench_problem, drive};
     use crate::ltv_mpc::{LtvMpc, MpcParams, PushConstraint};
 
     fn cost_and_violation(mpc: &LtvMpc, z: &[f64]) -> (f64, f64) {
@@ -274,11 +280,7 @@ mod optimality {
                 differed += 1;
                 assert!(cb < ca, "step {k}: inputs {worst:e} apart, the condensed cost {cb} not below {ca}");
             }
-            let mut pose = [x[0], x[1], x[2]];
-            mechanics::kinematics::advance_unicycle(&mut pose, out.v, out.omega, 0.1, 10);
-            x[..3].copy_from_slice(&pose);
-            x[3] = out.v;
-            x[4] = out.omega;
+            drive(&mut x, out.v, out.omega);
         }
         assert!(differed > 0, "the solvers never differed: the test checks nothing");
     }

@@ -50,6 +50,11 @@ pub fn load(path: &Path) -> Result<CampaignFile, String> {
     Ok(c)
 }
 
+/// The folder of one run of a campaign, inside the campaign's: `<scenario>-s<seed>`.
+pub(crate) fn run_dir(scenario: &str, seed: u64) -> String {
+    format!("{scenario}-s{seed}")
+}
+
 /// Checks a campaign's input before anything runs: the file and every scenario it names.
 pub fn check(path: &Path) -> Result<(), String> {
     let c = load(path)?;
@@ -70,7 +75,7 @@ pub fn report(path: &Path, out: &Path) -> Result<Vec<Row>, String> {
     for s in &c.scenarios {
         let sc = protocol::scenario::load(&base.join(s)).map_err(|e| e.to_string())?;
         for &seed in &c.seeds {
-            let dir = out.join(format!("{}-s{seed}", sc.name));
+            let dir = out.join(run_dir(&sc.name, seed));
             let outcome = std::fs::read(dir.join("summary.json"))
                 .map_err(|_| "not run".to_string())
                 .and_then(|b| serde_json::from_slice(&b).map_err(|e| format!("bad summary.json: {e}")))
@@ -101,18 +106,15 @@ pub async fn run(path: &Path, out: &Path, jobs: usize, transport: Transport) -> 
     // Ctrl-C: the runs under way stop (each hears the signal itself and writes what it
     // has), no new run starts, and the outputs are written for what ran.
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let signals = {
+    let signals = crate::roles::on_stop_signal({
         let stop = stop.clone();
-        tokio::spawn(async move {
-            crate::roles::stop_signal().await;
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        })
-    };
+        move || stop.store(true, std::sync::atomic::Ordering::Relaxed)
+    });
     let total = plan.len();
     let mut handles = Vec::new();
     for (i, (p, name, robots, seed)) in plan.into_iter().enumerate() {
         let permits = permits.clone();
-        let dir = out.join(format!("{name}-s{seed}"));
+        let dir = out.join(run_dir(&name, seed));
         let multi = c.multi_process;
         let stop = stop.clone();
         handles.push(tokio::spawn(async move {
@@ -147,7 +149,7 @@ pub async fn run(path: &Path, out: &Path, jobs: usize, transport: Transport) -> 
     for h in handles {
         rows.push(h.await.map_err(|e| e.to_string())?);
     }
-    signals.abort();
+    drop(signals);
     write_outputs(out, &c.name, path, &rows)?;
     Ok(rows)
 }

@@ -30,7 +30,7 @@ pub fn markdown(name: &str, campaign_file: Option<&Path>, rows: &[Row]) -> Strin
     m += "\n## Time to every target\n\n![box plot of the time to every target by scenario](times.svg)\n\n";
     m += "## Runs\n\n| run | result | simulated [s] | wall [s] | outputs |\n|---|---|---|---|---|\n";
     for r in rows {
-        let dir = format!("{}-s{}", r.scenario, r.seed);
+        let dir = super::run_dir(&r.scenario, r.seed);
         let (result, sim, wall) = match &r.outcome {
             Ok(o) => {
                 let s = &o.summary;

@@ -179,9 +179,7 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     }
     // The rest of the input, before anything starts: a bad file is exit 2, not a lost run.
     if let Some(c) = &opts.zenoh_config {
-        let probe =
-            crate::session::BusOptions { endpoints: vec!["tcp/127.0.0.1:7447".into()], config_file: Some(c.clone()) };
-        crate::session::router_config(&probe).map_err(LaunchError::Input)?;
+        crate::session::check_config(c).map_err(LaunchError::Input)?;
     }
     if let Some(a) = &opts.foxglove {
         crate::live::parse_addr(a).map_err(LaunchError::Input)?;
@@ -207,17 +205,14 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
             }
             let (sc, keys, progress) = (sc.clone(), keys.clone(), opts.progress);
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let signals = {
+            let signals = crate::roles::on_stop_signal({
                 let stop = stop.clone();
-                tokio::spawn(async move {
-                    crate::roles::stop_signal().await;
-                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-                })
-            };
+                move || stop.store(true, std::sync::atomic::Ordering::Relaxed)
+            });
             let ran = tokio::task::spawn_blocking(move || harness(&sc, &keys, recorder, progress, &stop))
                 .await
                 .map_err(other("the harness thread"))?;
-            signals.abort();
+            drop(signals);
             ran?
         }
     };
@@ -258,8 +253,9 @@ fn harness(
     let t0 = Instant::now();
     let bar = watch::progress_bar(progress, sc)?;
     let result = crate::harness::Harness::new(sc, keys.clone()).run(&mut |k, b| {
+        let frames = recorder.frames;
         recorder.record(k, b).map_err(|e| format!("recording: {e}"))?;
-        if k.ends_with("/frame") {
+        if recorder.frames != frames {
             if stop.load(std::sync::atomic::Ordering::Relaxed) {
                 return Err(format!("{INTERRUPTED} at t = {:.2} s", recorder.last_frame_time_s));
             }
@@ -270,7 +266,7 @@ fn harness(
     bar.finish_and_clear();
     // As over Zenoh: from the first frame to the summary (the simulator's own figure).
     let wall_s = result.as_ref().map_or_else(|_| t0.elapsed().as_secs_f64(), |s| s.wall_s);
-    let interrupted = result.as_ref().is_err_and(|e| e.starts_with(INTERRUPTED));
+    let interrupted = result.is_err() && stop.load(std::sync::atomic::Ordering::Relaxed);
     Ok(Ran { recorder, failure: result.err(), wall_s, processes: 1, interrupted })
 }
 

@@ -42,12 +42,9 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     std::fs::write(opts.out.join("scenario.json"), json).map_err(other("cannot write scenario.json"))?;
     let mut recorder = Recorder::create(&opts.out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
     super::attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
-    let stop = tx.clone();
-    tokio::spawn(async move {
-        crate::roles::stop_signal().await;
-        let _ = stop.send(Event::Stop);
+    let _signals = crate::roles::on_stop_signal(move || {
+        let _ = tx.send(Event::Stop);
     });
-    drop(tx);
     let bar = progress_bar(opts.progress, &sc)?;
     // A lab run is paced by the wall clock; this bounds a recording nobody stops.
     let wall_limit = Duration::from_secs_f64(120.0 + 10.0 * sc.time.limit_s);

@@ -100,7 +100,8 @@ pub(super) fn show_progress(bar: &ProgressBar, recorder: &Recorder, first: Insta
             format!("{phase}, push {}{error}, ", recorder.pushes)
         }
         Some(protocol::TaskKind::Goto { .. }) => {
-            bar.set_position(recorder.arrived.iter().filter(|a| **a).count() as u64);
+            let arrived = recorder.states.iter().filter(|s| **s == Some(protocol::AgentState::Arrived)).count();
+            bar.set_position(arrived as u64);
             String::new()
         }
         _ => String::new(),
@@ -138,8 +139,9 @@ pub(super) async fn watch(
         };
         match ev {
             Event::Sample(k, b) => {
+                let frames = recorder.frames;
                 recorder.record(&k, &b).map_err(other("recording"))?;
-                if k.ends_with("/frame") {
+                if recorder.frames != frames {
                     let first = *w.first_frame.get_or_insert_with(Instant::now);
                     show_progress(bar, recorder, first);
                 }

@@ -114,13 +114,12 @@ pub(super) async fn run(
     let (stop_roles, stop) = tokio::sync::watch::channel(false);
     let roles_handle = Roles { tx: tx.clone(), stop, running: Default::default() };
     // Ctrl-C, SIGTERM or SIGHUP: the watch ends as interrupted, the roles are stopped.
-    let signals = {
+    let signals = crate::roles::on_stop_signal({
         let tx = tx.clone();
-        tokio::spawn(async move {
-            crate::roles::stop_signal().await;
+        move || {
             let _ = tx.send(Event::Stop);
-        })
-    };
+        }
+    });
     let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample)
         .await
         .map_err(other("recorder subscription"))?;
@@ -180,7 +179,7 @@ pub(super) async fn run(
         Ok(None)
     })
     .await;
-    signals.abort();
+    drop(signals);
     let watched = watched?;
     if watched.failure.is_some() {
         // Interrupted, or lost: stop whatever of the run is still up.
@@ -312,7 +311,7 @@ fn spawn_processes(
     sc: &Scenario,
     scenario_copy: &Path,
     plant: &Plant,
-    tx: &Roles,
+    roles: &Roles,
 ) -> Result<(), LaunchError> {
     let seed = sc.seed.to_string();
     let file = scenario_copy.display().to_string();
@@ -323,13 +322,13 @@ fn spawn_processes(
         a.extend(common.iter().cloned());
         a
     };
-    spawn_role(exe, "coordinator".into(), with_bus(base("coordinator")), tx)?;
+    spawn_role(exe, "coordinator".into(), with_bus(base("coordinator")), roles)?;
     match plant {
-        Plant::Simulator => spawn_role(exe, "simulator".into(), with_bus(base("simulator")), tx)?,
+        Plant::Simulator => spawn_role(exe, "simulator".into(), with_bus(base("simulator")), roles)?,
         Plant::Lab(lab) => {
             let mut a = base("bridge");
             a.extend(["--lab".into(), lab.display().to_string()]);
-            spawn_role(exe, "bridge".into(), with_bus(a), tx)?;
+            spawn_role(exe, "bridge".into(), with_bus(a), roles)?;
         }
         Plant::VirtualLab { lab, report } => {
             let mut a = base("simulator");
@@ -337,14 +336,14 @@ fn spawn_processes(
             a.push(lab.display().to_string());
             a.push("--report".into());
             a.push(report.display().to_string());
-            spawn_role(exe, "virtual lab".into(), a, tx)?;
+            spawn_role(exe, "virtual lab".into(), a, roles)?;
             let mut a = base("bridge");
             a.extend(["--lab".into(), lab.display().to_string(), "--stamp-frames".into()]);
-            spawn_role(exe, "bridge".into(), with_bus(a), tx)?;
+            spawn_role(exe, "bridge".into(), with_bus(a), roles)?;
         }
     }
     for i in 0..sc.robots.len() as u32 {
-        spawn_agent(exe, common, i, tx)?;
+        spawn_agent(exe, common, i, roles)?;
     }
     Ok(())
 }

@@ -34,3 +34,21 @@ pub async fn stop_signal() {
         let _ = tokio::signal::ctrl_c().await;
     }
 }
+
+/// Calls `f` once on [`stop_signal`], until the returned guard is dropped: how the
+/// launcher, `record` and a campaign hear Ctrl-C.
+pub fn on_stop_signal(f: impl FnOnce() + Send + 'static) -> StopGuard {
+    StopGuard(tokio::spawn(async move {
+        stop_signal().await;
+        f();
+    }))
+}
+
+/// Stops listening for [`stop_signal`] when dropped.
+pub struct StopGuard(tokio::task::JoinHandle<()>);
+
+impl Drop for StopGuard {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
