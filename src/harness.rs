@@ -6,7 +6,8 @@
 //! the same seed, byte for byte.
 //!
 //! A tick, in the order the Zenoh roles see it: the simulator's frame k; the
-//! coordinator's summary, task, density of k + 1 and acknowledgement; every agent's
+//! coordinator's summary, task and acknowledgement (with the density of k + 1, which
+//! the simulator relays in frame k + 1: agents take it there); every agent's
 //! command and status for frame k; the simulator's step. The harness reads the wall
 //! clock only for the timing figures of `sim_stats`.
 //!
@@ -94,16 +95,6 @@ impl Harness {
         }
     }
 
-    fn densities(&mut self, key: &str, bytes: &[u8]) {
-        for c in self.agents.iter_mut().filter_map(|a| a.core.as_mut()) {
-            if let Some(d) = c.rejects.decode::<Density>(key, bytes) {
-                if let Err(why) = c.inbox.density(d) {
-                    c.rejects.reject(key, why);
-                }
-            }
-        }
-    }
-
     /// Agents whose restart by the crash schedule falls on this tick come up, with the
     /// coordinator's task state (as its `state` queryable would serve it).
     fn restarts(&mut self) {
@@ -145,13 +136,14 @@ impl Harness {
         for a in task.assignments() {
             sink(&k.assign(a.robot), &encode(&a))?;
         }
-        if let Some(d) = self.coordinator.initial_density() {
-            let bytes = encode(&d);
-            sink(&density_key, &bytes)?;
-            self.densities(&density_key, &bytes);
-            self.last_density = Some(d);
+        // The density of each tick reaches the agents in its frame (the simulator relays
+        // the acknowledgement's); its own key is for recorders and real-time agents.
+        let ack = self.coordinator.initial_ack();
+        if let Some(d) = &ack.density {
+            sink(&density_key, &encode(d))?;
+            self.last_density = Some(d.clone());
         }
-        let bytes = encode(&self.coordinator.initial_ack());
+        let bytes = encode(&ack);
         sink(&tick_key, &bytes)?;
         self.sim.on_ack(&tick_key, &bytes);
         self.sim.ready().map_err(|e| format!("start-up: {e}"))?;
@@ -178,11 +170,9 @@ impl Harness {
                         sink(&k.assign(a.robot), &encode(&a))?;
                     }
                 }
-                if let Some(d) = step.density {
-                    let bytes = encode(&d);
-                    sink(&density_key, &bytes)?;
-                    self.densities(&density_key, &bytes);
-                    self.last_density = Some(d);
+                if let Some(d) = &step.ack.density {
+                    sink(&density_key, &encode(d))?;
+                    self.last_density = Some(d.clone());
                 }
                 let bytes = encode(&step.ack);
                 sink(&tick_key, &bytes)?;

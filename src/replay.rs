@@ -308,7 +308,7 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
         if let Some(t) = &step.task {
             next_task(&mut report, f.seq, t);
         }
-        if let Some(d) = &step.density {
+        if let Some(d) = &step.ack.density {
             report.compare(f.seq, role, &keys.density(), densities.remove(&d.seq), &encode(d));
         }
         let ack: &TickAck = &step.ack;

@@ -230,10 +230,12 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
         (Reject::OtherRun, 1),
     ]);
     assert_eq!(o.stats.as_ref().unwrap().rejected_by_reason, sim, "the simulator's count");
+    // Lockstep agents take each tick's density from its frame: they do not listen on
+    // `density`, so its strays reach no agent.
     let agents = r(&[
-        (Reject::Malformed, 24), // frame, task, density, summary
-        (Reject::StaleSeq, 2),   // a frame and a density of old ticks
-        (Reject::FutureSeq, 2),
+        (Reject::Malformed, 18), // frame, task, summary
+        (Reject::StaleSeq, 1),   // a frame of an old tick
+        (Reject::FutureSeq, 1),
         (Reject::UnknownTaskVersion, 2),
         (Reject::OtherRun, 1),
     ]);
@@ -241,7 +243,7 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
         let last = topic(&o, &format!("/robot/{id}/status")).pop().unwrap();
         let st: AgentStatus = protocol::decode(&last).unwrap();
         assert_eq!(st.rejected_by_reason, agents, "agent {id}'s count");
-        assert_eq!(st.rejected_messages, 31);
+        assert_eq!(st.rejected_messages, 23);
     }
     let coordinator = r(&[
         (Reject::Malformed, 12), // frame, status

@@ -221,7 +221,8 @@ async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
     let s3 = s.clone();
     let acker = tokio::spawn(async move {
         loop {
-            let _ = s3.put(ack_keys.tick(), encode(&TickAck { seq: 0, time_s: 0.0, task_version: 0 })).await;
+            let _ =
+                s3.put(ack_keys.tick(), encode(&TickAck { seq: 0, time_s: 0.0, task_version: 0, density: None })).await;
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
     });

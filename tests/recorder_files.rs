@@ -11,6 +11,7 @@ fn scenario() -> protocol::Scenario {
 fn frame(seq: u64) -> Vec<u8> {
     let f = protocol::WorldFrame {
         contacts: Vec::new(),
+        density: None,
         seq,
         time_s: seq as f64 * 0.05,
         task_version: 1,

@@ -173,6 +173,7 @@ mod tests {
     fn frame(poses: &[[f64; 3]], beacons: &[Option<WireBeacon>]) -> WorldFrame {
         WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq: 1,
             time_s: 0.05,
             task_version: 1,

@@ -104,10 +104,14 @@ impl Inbox {
     /// A frame; an older one still waiting is dropped (it can no longer be answered in
     /// time). Its tick must fit the [`SeqWindow`]: a tick is answered once. The task
     /// version it names is not checked: a frame is the simulator's word on the version
-    /// in force (an agent cut off for a while may find it several versions on).
-    pub fn frame(&mut self, f: WorldFrame) -> Result<Arrival, Reject> {
+    /// in force (an agent cut off for a while may find it several versions on). The
+    /// density a lockstep frame carries is taken in as [`Inbox::density`] takes one.
+    pub fn frame(&mut self, mut f: WorldFrame) -> Result<Arrival, Reject> {
         self.seqs.admit(f.seq)?;
         self.in_force = Some(f.task_version);
+        if let Some(d) = f.density.take() {
+            self.density(d)?;
+        }
         if let Some((robot, seed, faults)) = &self.faults {
             if faults.down(*robot, f.time_s) {
                 self.pending = None;
@@ -197,6 +201,7 @@ mod tests {
     fn frame(seq: u64, task_version: u64) -> WorldFrame {
         WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq,
             time_s: seq as f64 * 0.05,
             task_version,
@@ -276,6 +281,24 @@ mod tests {
         assert_eq!((r.frame.seq, r.density.map(|d| d.seq)), (5, Some(5)));
         i.frame(frame(6, 1)).unwrap();
         assert_eq!(i.take().unwrap().density.map(|d| d.seq), Some(6));
+    }
+
+    #[test]
+    fn a_frame_that_carries_its_density_is_ready_at_once() {
+        let mut i = Inbox::new(Clock::Lockstep);
+        i.task(task(1, swarm())).unwrap();
+        let mut f = frame(5, 1);
+        f.density = Some(density(5));
+        i.frame(f).unwrap();
+        let r = i.take().expect("frame and density in one message");
+        assert_eq!((r.frame.seq, r.density.map(|d| d.seq), r.frame.density), (5, Some(5), None));
+        // A frame whose density contradicts the one already held for its tick.
+        i.density(density(6)).unwrap();
+        let mut f = frame(6, 1);
+        let mut other = density(6);
+        other.center = [9.0, 9.0];
+        f.density = Some(other);
+        assert_eq!(i.frame(f), Err(Reject::Conflicting));
     }
 
     #[test]

@@ -22,6 +22,7 @@ fn frame(sc: &Scenario, seq: u64) -> WorldFrame {
     let p = |v: [f64; 3]| Pose2::new(v[0], v[1], v[2]);
     WorldFrame {
         contacts: Vec::new(),
+        density: None,
         seq,
         time_s: seq as f64 * sc.time.tick_s,
         task_version: 1,

@@ -226,6 +226,7 @@ impl Bridge {
             .collect();
         let frame = WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq: self.seq,
             time_s: now - start,
             task_version: 0,

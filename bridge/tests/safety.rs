@@ -44,7 +44,7 @@ fn setup() -> (Bridge, Keys) {
         b.on_alive("agent", i, true, 0.0);
     }
     b.on_alive("coordinator", "0", true, 0.0);
-    b.on_ack(&keys.tick(), &encode(&TickAck { seq: 0, time_s: 0.0, task_version: 0 }));
+    b.on_ack(&keys.tick(), &encode(&TickAck { seq: 0, time_s: 0.0, task_version: 0, density: None }));
     (b, keys)
 }
 

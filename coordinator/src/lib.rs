@@ -60,12 +60,11 @@ pub const TASK_HEARTBEAT: u64 = 20;
 
 /// What the coordinator publishes after frame k.
 pub struct CoordinatorStep {
-    /// Tick k + 1 may run, under this task version.
+    /// Tick k + 1 may run, under this task version, with the density of tick k + 1
+    /// (swarm task, coordinator-computed mean).
     pub ack: TickAck,
     /// The task, when it changed, and every [`TASK_HEARTBEAT`] ticks.
     pub task: Option<Task>,
-    /// The density of tick k + 1 (swarm task, coordinator-computed mean).
-    pub density: Option<Density>,
     /// Set once, when the run ends.
     pub summary: Option<RunSummary>,
 }
@@ -110,7 +109,7 @@ impl Coordinator {
 
     /// The acknowledgement that lets tick 0 run.
     pub fn initial_ack(&self) -> TickAck {
-        TickAck { seq: 0, time_s: 0.0, task_version: self.version }
+        TickAck { seq: 0, time_s: 0.0, task_version: self.version, density: self.initial_density() }
     }
 
     fn kind(&self, active: usize) -> TaskKind {
@@ -268,6 +267,7 @@ impl Coordinator {
     pub fn initial_density(&self) -> Option<Density> {
         let frame = WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq: 0,
             time_s: 0.0,
             task_version: self.version,
@@ -300,9 +300,13 @@ impl Coordinator {
             self.version += 1;
         }
         CoordinatorStep {
-            ack: TickAck { seq, time_s: seq as f64 * self.sc.time.tick_s, task_version: self.version },
+            ack: TickAck {
+                seq,
+                time_s: seq as f64 * self.sc.time.tick_s,
+                task_version: self.version,
+                density: if summary.is_none() { self.density_for(frame, seq) } else { None },
+            },
             task: (changed || seq.is_multiple_of(TASK_HEARTBEAT)).then(|| self.task(seq)),
-            density: if summary.is_none() { self.density_for(frame, seq) } else { None },
             summary,
         }
     }

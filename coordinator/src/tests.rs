@@ -16,6 +16,7 @@ fn scenario() -> Scenario {
 fn frame(seq: u64, poses: &[Pose2]) -> WorldFrame {
     WorldFrame {
         contacts: Vec::new(),
+        density: None,
         seq,
         time_s: seq as f64 * 0.05,
         task_version: 1,
@@ -70,7 +71,7 @@ fn swarm_targets_advance_and_the_density_leads_the_mean() {
     let mut f = frame(10, &[Pose2::new(-0.5, 0.0, 0.0), Pose2::new(-0.5, 0.2, 0.0)]);
     f.objects = vec![ObjectState { id: 0, pose: Pose2::new(0.0, 0.0, 0.0), twist: Twist2::default() }];
     let s = c.step(&f);
-    let d = s.density.expect("density");
+    let d = s.ack.density.expect("density");
     assert_eq!(d.seq, 11);
     // Behind the object (γ ≈ π), inside 110 % d_att: the magnetic zone pushes +x.
     assert!(d.center[0] > d.mean[0], "{d:?}");
@@ -219,7 +220,7 @@ fn the_covering_mean_leaves_out_the_robots_going_round() {
         // Two robots behind the object (target at +x), one in front of it.
         let mut f = frame(10, &[Pose2::new(-0.5, 0.0, 0.0), Pose2::new(-0.5, 0.2, 0.0), Pose2::new(0.4, 0.05, 0.0)]);
         f.objects = vec![ObjectState { id: 0, pose: Pose2::new(0.0, 0.0, 0.0), twist: Twist2::default() }];
-        c.step(&f).density.expect("density").mean
+        c.step(&f).ack.density.expect("density").mean
     };
     // (Σ_cov p + x̄) / (n_cov + 1): the two behind, and all three's mean once.
     let cov = three(true);
@@ -249,13 +250,13 @@ fn a_lost_robot_leaves_the_swarm_mean_and_the_summary_lists_it() {
         f
     };
     c.on_agent(2, false); // before the first frame: the start-up, not a loss
-    let all = c.step(&at(0)).density.unwrap().mean;
+    let all = c.step(&at(0)).ack.density.unwrap().mean;
     assert!((all[0] - 0.5 / 3.0).abs() < 1e-12 && (all[1] - (0.2 - 1.5) / 3.0).abs() < 1e-12, "{all:?}");
     c.on_agent(2, false);
-    let two = c.step(&at(1)).density.unwrap().mean;
+    let two = c.step(&at(1)).ack.density.unwrap().mean;
     assert_eq!(two, [-0.5, 0.1], "robot 2 left out");
     c.on_agent(2, true);
-    assert_eq!(c.step(&at(2)).density.unwrap().mean, all, "back in");
+    assert_eq!(c.step(&at(2)).ack.density.unwrap().mean, all, "back in");
     let (lost, back) = (AgentEventKind::Lost, AgentEventKind::Rejoined);
     let ev: Vec<_> = c.events.iter().map(|e| (e.robot, e.event, e.time_s)).collect();
     assert_eq!(ev, vec![(2, lost, 0.0), (2, back, 0.05)]);
@@ -265,7 +266,7 @@ fn a_lost_robot_leaves_the_swarm_mean_and_the_summary_lists_it() {
     let mut c = Coordinator::new(sc);
     c.step(&at(0));
     c.on_agent(2, false); // the token's news, whenever it comes, is left to the schedule
-    let means: Vec<[f64; 2]> = (1..4).map(|k| c.step(&at(k)).density.unwrap().mean).collect();
+    let means: Vec<[f64; 2]> = (1..4).map(|k| c.step(&at(k)).ack.density.unwrap().mean).collect();
     assert_eq!(means, vec![[-0.5, 0.1], all, all]);
     let ev: Vec<_> = c.events.iter().map(|e| (e.robot, e.event, e.time_s)).collect();
     assert_eq!(ev, vec![(2, lost, 0.05), (2, back, 0.1)]);

@@ -217,7 +217,7 @@ impl Validate for WorldFrame {
             pose(&|| format!("objects[{i}].pose"), &o.pose)?;
             twist(&|| format!("objects[{i}].twist"), &o.twist)?;
         }
-        Ok(())
+        self.density.as_ref().map_or(Ok(()), |d| density_of(self.seq, d))
     }
 }
 
@@ -339,7 +339,17 @@ impl Validate for Assignment {
 
 impl Validate for TickAck {
     fn validate(&self) -> Result<(), String> {
-        time(self.time_s)
+        time(self.time_s)?;
+        self.density.as_ref().map_or(Ok(()), |d| density_of(self.seq, d))
+    }
+}
+
+/// A density carried by the message of tick `seq`: valid, and of that tick.
+fn density_of(seq: u64, d: &Density) -> Result<(), String> {
+    d.validate().map_err(|e| format!("density: {e}"))?;
+    match d.seq == seq {
+        true => Ok(()),
+        false => Err(format!("density.seq {} is not the message's tick {seq}", d.seq)),
     }
 }
 
@@ -408,6 +418,7 @@ mod tests {
     fn frame() -> WorldFrame {
         WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq: 3,
             time_s: 0.15,
             task_version: 1,

@@ -233,6 +233,10 @@ pub struct WorldFrame {
     /// measurement, for thesis (3.3)'s E; a lab has no such sensor and sends none).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub contacts: Vec<ContactForce>,
+    /// Lockstep: the coordinator's density of this tick, relayed from its acknowledgement
+    /// ([`TickAck::density`]), so that an agent has every input of the tick in one message.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<Density>,
 }
 
 /// A robot's force on an object over one tick, world frame.
@@ -423,6 +427,10 @@ pub struct TickAck {
     pub seq: u64,
     pub time_s: f64,
     pub task_version: u64,
+    /// The density of tick `seq` (a swarm task with the coordinator's mean), which the
+    /// simulator relays in frame `seq` ([`WorldFrame::density`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<Density>,
 }
 
 /// What an agent that joins late needs (a restarted agent, one on a host that came up

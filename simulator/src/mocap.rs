@@ -67,6 +67,7 @@ mod tests {
     fn truth(seq: u64) -> WorldFrame {
         WorldFrame {
             contacts: Vec::new(),
+            density: None,
             seq,
             time_s: seq as f64 * 0.05,
             task_version: 0,

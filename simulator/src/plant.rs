@@ -372,6 +372,7 @@ impl Plant {
             seq: self.tick,
             time_s: self.time_s(),
             task_version: 0,
+            density: None,
             robots: self
                 .robots
                 .iter()

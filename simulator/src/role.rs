@@ -37,8 +37,8 @@ use crate::{Mocap, Plant};
 use protocol::keys::Keys;
 use protocol::scenario::FaultsSpec;
 use protocol::{
-    Beacon, Clock, Phase, Reject, RejectCounter, RunSummary, Scenario, SimStats, TickAck, Watchdog, WheelCommand,
-    WorldFrame,
+    Beacon, Clock, Density, Phase, Reject, RejectCounter, RunSummary, Scenario, SimStats, TickAck, Watchdog,
+    WheelCommand, WorldFrame,
 };
 use std::collections::{BTreeSet, VecDeque};
 
@@ -85,6 +85,8 @@ pub struct Simulator {
     /// Each robot's newest phase and failure reason, relayed likewise.
     phases: Vec<(Option<Phase>, Option<String>)>,
     task_version: u64,
+    /// Lockstep: the density of the next tick, from its acknowledgement.
+    density: Option<Density>,
     acked: bool,
     coordinator_up: bool,
     agents: BTreeSet<u32>,
@@ -119,6 +121,7 @@ impl Simulator {
             beacons: vec![None; n],
             phases: vec![(None, None); n],
             task_version: 0,
+            density: None,
             acked: false,
             coordinator_up: false,
             agents: BTreeSet::new(),
@@ -199,6 +202,7 @@ impl Simulator {
         }
         self.acked = true;
         self.task_version = a.task_version;
+        self.density = a.density;
         true
     }
 
@@ -274,13 +278,17 @@ impl Simulator {
     }
 
     /// Opens the plant's current tick k at `now` and returns frame k: the motion
-    /// capture's view, stamped with the task version in force (lockstep), each robot's
-    /// beacon and phase of its previous command relayed.
+    /// capture's view, stamped with the task version in force and carrying the density
+    /// of its acknowledgement (lockstep), each robot's beacon and phase of its previous
+    /// command relayed.
     pub fn frame(&mut self, now: f64) -> WorldFrame {
         let k = self.plant.tick();
         let t = self.plant.time_s();
         let mut frame = self.mocap.observe(self.plant.frame());
-        frame.task_version = if self.clock == Clock::Lockstep { self.task_version } else { 0 };
+        if self.clock == Clock::Lockstep {
+            frame.task_version = self.task_version;
+            frame.density = self.density.take();
+        }
         for ((r, b), ph) in frame.robots.iter_mut().zip(&self.beacons).zip(&self.phases) {
             r.beacon = *b;
             r.phase = ph.0;

@@ -9,6 +9,9 @@
 //! a worker thread, so that Zenoh's own threads never block (a blocked callback let
 //! sessions' transports close while a plan was computed).
 //!
+//! A lockstep frame carries its tick's density, so an agent wakes once per tick for its
+//! inputs; a real-time agent takes the newest density from its own key.
+//!
 //! Joining: the agent subscribes, then asks the coordinator for the task in force and
 //! the newest density (`state`), then declares its liveliness token; the simulator waits
 //! for it from the next frame on, so an agent started late or restarted is answering
@@ -177,7 +180,11 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
     })?;
     let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
     let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
-    let _densities = bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?;
+    // Lockstep frames carry their tick's density; only a real-time agent listens for it.
+    let _densities = match clock {
+        Clock::Realtime => Some(bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?),
+        Clock::Lockstep => None,
+    };
     // Only a summary of this run that decodes ends the agent.
     let (summary_rejects, summary_done, run) = (rejects.clone(), done_tx.clone(), keys.run().to_string());
     let _summary = s

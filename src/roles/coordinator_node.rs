@@ -63,7 +63,7 @@ impl State {
             r = r.and(self.task.put(encode(t)).wait());
             r = r.and(self.put_assignments(t));
         }
-        if let Some(d) = &step.density {
+        if let Some(d) = &step.ack.density {
             r = r.and(self.density.put(encode(d)).wait());
             self.last_density = Some(d.clone());
         }
@@ -169,11 +169,12 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
         let task = g.c.initial_task();
         g.task.put(encode(&task)).wait()?;
         g.put_assignments(&task)?;
-        if let Some(d) = g.c.initial_density() {
-            g.density.put(encode(&d)).wait()?;
-            g.last_density = Some(d);
+        let ack = g.c.initial_ack();
+        if let Some(d) = &ack.density {
+            g.density.put(encode(d)).wait()?;
+            g.last_density = Some(d.clone());
         }
-        g.tick.put(encode(&g.c.initial_ack())).wait()?;
+        g.tick.put(encode(&ack)).wait()?;
     }
     loop {
         tokio::select! {
