@@ -18,7 +18,7 @@ use agent::inbox::{Arrival, Inbox};
 use agent::Agent;
 use coordinator::Coordinator;
 use protocol::keys::Keys;
-use protocol::{decode, encode, AgentStatus, Clock, Density, RunSummary, Scenario, Task, TickAck, WorldFrame};
+use protocol::{decode, encode, AgentStatus, Clock, RunSummary, Scenario, Task, TickAck, WorldFrame};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 
@@ -233,7 +233,8 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
         }
     }
 
-    // Agents: every recorded input in file order.
+    // Agents: every recorded input a lockstep agent takes, in file order (the frames,
+    // which carry their density, and the tasks).
     for &id in &robots {
         let mut agent = Agent::new(id, &sc);
         let mut inbox = Inbox::for_robot(Clock::Lockstep, id, &sc);
@@ -253,10 +254,6 @@ pub fn replay(path: &Path, opts: &ReplayOptions) -> Result<ReplayReport, String>
             } else if m.topic == keys.task() {
                 if let Ok(t) = decode::<Task>(&m.data) {
                     let _ = inbox.task(t);
-                }
-            } else if m.topic == keys.density() {
-                if let Ok(d) = decode::<Density>(&m.data) {
-                    let _ = inbox.density(d);
                 }
             } else {
                 continue;
