@@ -1,9 +1,10 @@
 //! Mass and weighted centroid of a convex cell under the density, thesis (4.1)–(4.3):
-//! C_V = ∫_V q φ(q) dq / ∫_V φ(q) dq, by exact polygon quadrature: the cell is fanned into
-//! triangles, each integrated with the 7-point degree-5 Dunavant rule and split in four
-//! where the rule and its refinement disagree (adaptive, so the Gaussian's peak gets the
-//! points). Weights are scaled by exp(+min exponent over the cell), which leaves the
-//! centroid unchanged and keeps far-away cells from underflowing to 0/0.
+//! C_V = ∫_V q φ(q) dq / ∫_V φ(q) dq. [`centroid`] integrates by slabs ([`crate::slab`]);
+//! [`adaptive_moments`] is the independent reference it is tested against: the cell is
+//! fanned into triangles, each integrated with the 7-point degree-5 Dunavant rule and split
+//! in four where the rule and its refinement disagree (adaptive, so the Gaussian's peak
+//! gets the points). Weights are scaled by exp(+min exponent over the cell), which leaves
+//! the centroid unchanged and keeps far-away cells from underflowing to 0/0.
 
 use crate::density::{Form, Gaussian};
 use crate::P2;
@@ -114,11 +115,10 @@ fn min_exponent(poly: &[P2], g: &Form) -> f64 {
 const NEGLIGIBLE: f64 = 25.0;
 
 /// The quadrature's error target relative to the cell's mass (as the first pass of the
-/// rule estimates it), and its floor per unit area. With the forced splits above, the
-/// centroid is then within 10 nm and the mass within 1e-8 of its own (`centroid_tolerance`
-/// and the large-cell test): five orders below the motion capture's 1 mm, which is all a
-/// robot can follow. A target of 1e-6 made the centroid good to a nanometre at 2.4× the
-/// cost of the whole coverage step, and the floor alone, the target before, 2–7× more.
+/// rule estimates it), and its floor per unit area. The centroid is then within 10 nm on
+/// the axis-aligned cells of `centroid_tolerance`, but up to 0.3 µm off on skewed ones
+/// (`slabs_agree_with_the_adaptive_quadrature`): four orders below the motion capture's
+/// 1 mm, which is all a robot can follow.
 const REL_TOL: f64 = 1e-4;
 const ABS_TOL: f64 = 1e-9;
 
@@ -147,8 +147,16 @@ fn clip_box(poly: &[P2], lo: P2, hi: P2) -> Vec<P2> {
     cur
 }
 
-/// Moments of the density over a convex polygon (vertices in order, either winding).
+/// Moments of the density over a convex polygon (vertices in order, either winding), by
+/// slabs ([`crate::slab`]); by [`adaptive_moments`] for a polygon the slabs do not take
+/// (not convex, or of more than [`crate::slab::MAX_VERTICES`] vertices).
 pub fn moments(poly: &[P2], g: &Gaussian) -> Moments {
+    crate::slab::moments(poly, g).unwrap_or_else(|| adaptive_moments(poly, g))
+}
+
+/// Moments of the density over a convex polygon by adaptive triangle quadrature: the
+/// reference the slabs are checked against, and their fallback.
+pub fn adaptive_moments(poly: &[P2], g: &Gaussian) -> Moments {
     let mut m = Moments::default();
     if poly.len() < 3 {
         return m;
@@ -303,10 +311,65 @@ mod tests {
         };
         let g = Gaussian { center: [0.0, 0.0], sigma_x: 0.1, sigma_y: 0.075, theta: 0.0 };
         for (x0, x1, y0, y1) in [(0.05, 0.9, -0.4, 0.3), (-0.3, 0.02, -0.01, 0.5), (1.0, 1.6, 0.2, 0.7)] {
-            let c = centroid(&[[x0, y0], [x1, y0], [x1, y1], [x0, y1]], &g).unwrap();
+            let cell = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
             let want = [simpson(x0, x1, 0.1), simpson(y0, y1, 0.075)];
-            let e = (c[0] - want[0]).hypot(c[1] - want[1]);
-            assert!(e < 1e-8, "cell x {x0}..{x1}, y {y0}..{y1}: {c:?} vs {want:?} ({e:e} m)");
+            let m = adaptive_moments(&cell, &g);
+            for (method, c) in [("slabs", centroid(&cell, &g).unwrap()), ("adaptive", [m.mx / m.mass, m.my / m.mass])] {
+                let e = (c[0] - want[0]).hypot(c[1] - want[1]);
+                assert!(e < 1e-8, "{method}: cell x {x0}..{x1}, y {y0}..{y1}: {c:?} vs {want:?} ({e:e} m)");
+            }
         }
+    }
+
+    /// The slabs against the adaptive quadrature on 400 cells of every kind a swarm run
+    /// makes: through the peak, beside it, metres away; a few centimetres to metres
+    /// across; round and elongated, rotated Gaussians. Within the adaptive quadrature's
+    /// own accuracy (the slabs are checked to 1e-10 against independent references in
+    /// `slab::tests`); a wrong frame, slab or panel grading moves a centroid by
+    /// millimetres.
+    #[test]
+    fn slabs_agree_with_the_adaptive_quadrature() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst = (0.0f64, 0.0f64);
+        for case in 0..400 {
+            let g = Gaussian {
+                center: [rnd() - 0.5, rnd() - 0.5],
+                sigma_x: 0.03 + 0.3 * rnd(),
+                sigma_y: 0.03 + 0.3 * rnd(),
+                theta: 6.3 * rnd(),
+            };
+            // A convex polygon: points on an ellipse at sorted random angles.
+            let (dist, size) = ([0.0, 0.1, 0.3, 0.6, 1.5, 4.0][case % 6], [0.05, 0.3, 1.0, 3.0][(case / 6) % 4]);
+            let at = 6.3 * rnd();
+            let c = [g.center[0] + dist * at.cos(), g.center[1] + dist * at.sin()];
+            let mut angles: Vec<f64> = (0..3 + case % 7).map(|_| std::f64::consts::TAU * rnd()).collect();
+            angles.sort_by(f64::total_cmp);
+            let (rx, ry, rot) = (size * (0.3 + rnd()), size * (0.3 + rnd()), rnd());
+            let poly: Vec<P2> = angles
+                .iter()
+                .map(|a| {
+                    let (x, y) = (rx * a.cos(), ry * a.sin());
+                    [c[0] + x * rot.cos() - y * rot.sin(), c[1] + x * rot.sin() + y * rot.cos()]
+                })
+                .collect();
+            let (m, r) = (moments(&poly, &g), adaptive_moments(&poly, &g));
+            let (a, b) = ([m.mx / m.mass, m.my / m.mass], [r.mx / r.mass, r.my / r.mass]);
+            let e = (a[0] - b[0]).hypot(a[1] - b[1]);
+            let rel = (m.mass / r.mass - 1.0).abs();
+            worst = (worst.0.max(e), worst.1.max(rel));
+            assert!(
+                e < 5e-7 && rel < 1e-5,
+                "case {case}: {poly:?} {g:?}: slabs {a:?} {:e}, adaptive {b:?} {:e}",
+                m.mass,
+                r.mass
+            );
+        }
+        eprintln!("largest centroid difference {:.1e} m, mass {:.1e}", worst.0, worst.1);
     }
 }

@@ -6,6 +6,7 @@ pub mod centroid;
 pub mod consensus;
 pub mod density;
 pub mod potential;
+pub mod slab;
 pub mod voronoi;
 
 pub use mechanics::P2;
