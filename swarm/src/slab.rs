@@ -34,7 +34,7 @@ const BAND: f64 = 9.0;
 
 /// The width of the panel that starts at `x` in slab `sl`. Graded to the weight: width
 /// 1/D at the nearest point of a far cell (D > 1), doubling away from it (the weight
-/// falls by e^−D per 1/D there), at most 1; and no wider than 1/|m| where a bounding
+/// falls by e^−D per 1/D there), at most NEAR_PANEL; and no wider than 1/|m| where a bounding
 /// line y = y0 + m (x − x0) crosses the band |y| ≤ BAND, where Φ(y(x)) turns from 0 to 1
 /// over 1/|m| in x. A panel ends where a line enters the band.
 fn panel(x: f64, xref: f64, sl: &Slab) -> f64 {
@@ -125,6 +125,21 @@ fn integrate(poly: &[P2], g: &Gaussian) -> Option<(Moments, f64)> {
         *vi = [s * (l11 * dx + l21 * dy), s * l22 * dy];
     }
     let v = &mut v[..n];
+    // Non-finite input (or a Cholesky factor lost to an extreme σ ratio) and non-convex
+    // cells go to the caller's fallback.
+    if v.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return None;
+    }
+    // A cell without area has no centroid (as the adaptive quadrature finds).
+    let (mut twice_area, mut extent) = (0.0, 0.0f64);
+    for i in 0..n {
+        let (p, q) = (v[i], v[(i + 1) % n]);
+        twice_area += p[0] * q[1] - p[1] * q[0];
+        extent = extent.max((q[0] - v[0][0]).abs()).max((q[1] - v[0][1]).abs());
+    }
+    if twice_area.abs() <= 1e-14 * extent * extent {
+        return Some((Moments::default(), 0.0));
+    }
     if !convex(v) {
         return None;
     }
@@ -138,7 +153,7 @@ fn integrate(poly: &[P2], g: &Gaussian) -> Option<(Moments, f64)> {
     let reach = (xref * xref + 2.0 * CUT).sqrt();
     let (mut m0, mut mx, mut my) = (0.0, 0.0, 0.0);
     let mut slabs = [Slab::default(); MAX_VERTICES];
-    let k = slabs_of(v, &mut slabs);
+    let k = slabs_of(v, &mut slabs)?;
     for sl in &slabs[..k] {
         let (a, b) = (sl.x0.max(-reach), sl.x1.min(reach));
         if a >= b {
@@ -222,8 +237,9 @@ fn nearest(v: &[P2]) -> (f64, P2) {
 }
 
 /// The slabs of a convex polygon between its vertices' x, each with its lower and upper
-/// edge; returns how many were written.
-fn slabs_of(v: &[P2], out: &mut [Slab; MAX_VERTICES]) -> usize {
+/// edge; returns how many were written, `None` if a slab is not crossed by exactly two
+/// edges (a star polygon turns one way at every vertex but is not convex).
+fn slabs_of(v: &[P2], out: &mut [Slab; MAX_VERTICES]) -> Option<usize> {
     let n = v.len();
     let mut xs = [0.0; MAX_VERTICES];
     for (x, p) in xs.iter_mut().zip(v) {
@@ -243,21 +259,24 @@ fn slabs_of(v: &[P2], out: &mut [Slab; MAX_VERTICES]) -> usize {
         let mut found = 0;
         for i in 0..n {
             let (p, q) = (v[i], v[(i + 1) % n]);
-            if (p[0] - xm) * (q[0] - xm) < 0.0 && found < 2 {
+            if (p[0] - xm) * (q[0] - xm) < 0.0 {
+                if found == 2 {
+                    return None;
+                }
                 let m = (q[1] - p[1]) / (q[0] - p[0]);
                 lines[found] = (p[1] + m * (x0 - p[0]), m);
                 found += 1;
             }
         }
         if found < 2 {
-            continue;
+            return None;
         }
         let at = |l: (f64, f64)| l.0 + l.1 * (xm - x0);
         let (lo, hi) = if at(lines[0]) <= at(lines[1]) { (lines[0], lines[1]) } else { (lines[1], lines[0]) };
         out[k] = Slab { x0, x1, lo, hi };
         k += 1;
     }
-    k
+    Some(k)
 }
 
 #[cfg(test)]
@@ -301,6 +320,32 @@ mod tests {
             );
         }
         eprintln!("largest centroid error {worst_c:.1e} m, log-mass error {worst_m:.1e}");
+    }
+
+    /// What the slabs refuse goes to the fallback, and a cell without area has no mass.
+    #[test]
+    fn refuses_what_it_cannot_integrate() {
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: 1.0, sigma_y: 1.0, theta: 0.0 };
+        // A pentagram turns one way at every vertex but crosses itself.
+        let star: Vec<P2> = (0..5)
+            .map(|k| {
+                let a = k as f64 * 4.0 * std::f64::consts::PI / 5.0;
+                [0.5 * a.cos(), 0.5 * a.sin()]
+            })
+            .collect();
+        assert!(moments(&star, &g).is_none());
+        assert!(moments(&[[0.0, 0.0], [f64::NAN, 1.0], [1.0, 1.0]], &g).is_none());
+        // σ ratio 1e8: the Cholesky factor is lost to cancellation at some angles.
+        for k in 0..200 {
+            let g = Gaussian { center: [0.0, 0.0], sigma_x: 1e-3, sigma_y: 1e5, theta: k as f64 * 0.0157 };
+            if let Some(m) = moments(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], &g) {
+                assert!(m.mass.is_finite() && m.mx.is_finite() && m.my.is_finite(), "θ {}: {m:?}", g.theta);
+            }
+        }
+        let g = Gaussian { center: [0.0, 0.0], sigma_x: 0.1, sigma_y: 0.07, theta: 0.4 };
+        let collinear = [[0.3, 0.1], [0.7, 0.5], [1.1, 0.9], [0.5, 0.3]];
+        assert_eq!(moments(&collinear, &g), Some(Moments::default()));
+        assert!(crate::centroid::centroid(&collinear, &g).is_none());
     }
 
     #[test]
