@@ -16,6 +16,7 @@
 use crate::centroid::Moments;
 use crate::density::Gaussian;
 use crate::P2;
+use mechanics::geometry as geo;
 
 /// Gauss–Legendre, 8 points on [−1, 1]: nodes (positive half) and weights.
 const GL_X: [f64; 4] =
@@ -131,16 +132,11 @@ fn integrate(poly: &[P2], g: &Gaussian) -> Option<(Moments, f64)> {
         return None;
     }
     // A cell without area has no centroid (as the adaptive quadrature finds).
-    let (mut twice_area, mut extent) = (0.0, 0.0f64);
-    for i in 0..n {
-        let (p, q) = (v[i], v[(i + 1) % n]);
-        twice_area += p[0] * q[1] - p[1] * q[0];
-        extent = extent.max((q[0] - v[0][0]).abs()).max((q[1] - v[0][1]).abs());
-    }
-    if twice_area.abs() <= 1e-14 * extent * extent {
+    let extent = v.iter().fold(0.0f64, |e, q| e.max((q[0] - v[0][0]).abs()).max((q[1] - v[0][1]).abs()));
+    if 2.0 * geo::signed_area(v).abs() <= 1e-14 * extent * extent {
         return Some((Moments::default(), 0.0));
     }
-    if !convex(v) {
+    if !geo::is_convex(v) {
         return None;
     }
     // The frame: x along the direction to the nearest point (any, if the centre is inside).
@@ -197,19 +193,6 @@ fn integrate(poly: &[P2], g: &Gaussian) -> Option<(Moments, f64)> {
     Some((Moments { mass, mx: mass * c[0], my: mass * c[1] }, xref * xref / 2.0))
 }
 
-/// Whether the polygon turns one way at every vertex (the slabs assume two edges per x).
-fn convex(v: &[P2]) -> bool {
-    let n = v.len();
-    let (mut pos, mut neg) = (false, false);
-    for i in 0..n {
-        let (p, q, r) = (v[i], v[(i + 1) % n], v[(i + 2) % n]);
-        let turn = (q[0] - p[0]) * (r[1] - q[1]) - (q[1] - p[1]) * (r[0] - q[0]);
-        pos |= turn > 0.0;
-        neg |= turn < 0.0;
-    }
-    !(pos && neg)
-}
-
 /// The distance from the origin to the convex polygon `v` and the unit direction to its
 /// nearest point ((0, [1, 0]) when the origin is inside).
 fn nearest(v: &[P2]) -> (f64, P2) {
@@ -218,12 +201,12 @@ fn nearest(v: &[P2]) -> (f64, P2) {
     let mut best = (f64::INFINITY, [1.0, 0.0]);
     for i in 0..n {
         let (p, q) = (v[i], v[(i + 1) % n]);
-        let cross = p[0] * q[1] - p[1] * q[0];
-        pos |= cross > 0.0;
-        neg |= cross < 0.0;
-        let e = [q[0] - p[0], q[1] - p[1]];
-        let len2 = e[0] * e[0] + e[1] * e[1];
-        let t = if len2 > 0.0 { (-(p[0] * e[0] + p[1] * e[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let turn = geo::cross(p, q);
+        pos |= turn > 0.0;
+        neg |= turn < 0.0;
+        let e = geo::sub(q, p);
+        let len2 = geo::dot(e, e);
+        let t = if len2 > 0.0 { (-geo::dot(p, e) / len2).clamp(0.0, 1.0) } else { 0.0 };
         let c = [p[0] + t * e[0], p[1] + t * e[1]];
         let d = c[0].hypot(c[1]);
         if d < best.0 {
