@@ -92,6 +92,8 @@ where
 }
 
 fn main() -> ExitCode {
+    // Before any thread starts (none reads the environment yet).
+    pushswarm::session::use_one_zenoh_thread();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()),

@@ -259,8 +259,6 @@ fn spawn_role(exe: &Path, name: String, args: Vec<String>, roles: &Roles) -> Res
     cmd.args(&args)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
-        // Fewer Zenoh threads per process: 20 processes share 2 cores.
-        .env("ZENOH_RUNTIME", std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| "(rx: (worker_threads: 1))".into()))
         // The roles' start-up and shutdown lines would tear the progress bar: warnings
         // only, unless the user asked for more.
         .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn,zenoh=error".into()))
