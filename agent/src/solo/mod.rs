@@ -150,7 +150,7 @@ impl Solo {
             ts: sc.time.tick_s,
             wheel_speed_max: drive.max_speed() * 0.9,
             axle_length: drive.axle_length,
-            solver: match p.mpc_solver {
+            solver: match p.solver() {
                 protocol::scenario::MpcSolver::Clarabel => control::ltv_mpc::QpSolver::Clarabel,
                 protocol::scenario::MpcSolver::Condensed => control::ltv_mpc::QpSolver::Condensed,
             },

@@ -1,7 +1,7 @@
 //! Motion within a phase: turns in place, and trajectories tracked by the LTV MPC with
 //! the pushing constraint (2.57) while pushing and disc obstacles (2.58) always.
 
-use super::{Motion, Solo};
+use super::{Motion, Solo, LOST_ANGLE_RAD};
 use crate::supervisor::Phase;
 use control::error_model::State;
 use control::ltv_mpc::forces::ForceConstraint;
@@ -51,7 +51,7 @@ impl Solo {
                 (0.0, (3.0 * err).clamp(-w_max, w_max))
             }
             Motion::Track { t, .. } => {
-                let state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
+                let mut state: State = [r[0], r[1], r[2], self.cmd.0, self.cmd.1];
                 let time = *t;
                 *t += self.dt;
                 let push = match self.forces.is_some() {
@@ -60,7 +60,12 @@ impl Solo {
                         self.mpc.set_force_constraint(fc);
                         None
                     }
-                    false => self.push_constraint(r, o),
+                    false => {
+                        if let Some(h) = self.heading_through_object(r, o) {
+                            state[2] = h;
+                        }
+                        self.push_constraint(r, o)
+                    }
                 };
                 self.collect_obstacles(r, o);
                 let Motion::Track { traj, .. } = &self.motion else { unreachable!() };
@@ -98,6 +103,23 @@ impl Solo {
                 *t >= traj.duration() + 0.5 && (close || *t >= traj.duration() + 4.0)
             }
         }
+    }
+
+    /// While pushing under (2.57): the heading the robot would have if the object sat on
+    /// the bumper as planned, given to the MPC in place of the robot's own. A departure
+    /// from §2.4: there the error model (2.43) is the robot's own pose error. The reference
+    /// is the object's planned path carried to the robot through a fixed contact, so an
+    /// object that has turned on the bumper is a heading error the robot can take out,
+    /// where the robot's own heading hides it (a box that pivots a tenth of a radian on the
+    /// last push then ends that far off the target's heading). `None` off a push, or when
+    /// the object has turned so far that the contact is being lost (its watch re-plans).
+    pub(super) fn heading_through_object(&self, r: Pose, o: Pose) -> Option<f64> {
+        if self.phase != Phase::Pushing {
+            return None;
+        }
+        let seg = self.current.as_ref()?;
+        let h = self.pusher.robot_pose(o, seg.side)[2];
+        (wrap_angle(h - r[2]).abs() < LOST_ANGLE_RAD).then_some(h)
     }
 
     /// (2.57) while pushing: r_lim± of the side and the object's lateral offset in the
@@ -148,5 +170,42 @@ impl Solo {
             let radius = self.circumradius + self.body_radius + 0.005;
             self.obstacles.push(DiscObstacle { center: [o[0], o[1]], radius });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::Segment;
+
+    fn pushing_on(side: usize) -> Solo {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/thesis/ch2-s1.toml");
+        let sc = protocol::scenario::load(std::path::Path::new(path)).unwrap();
+        let mut solo = Solo::new(0, 0, &sc, (0.05, 0.15), Default::default()).unwrap();
+        solo.phase = Phase::Pushing;
+        solo.current = Some(Segment { side, path: Vec::new(), start: [0.0; 3], preemptive: false });
+        solo
+    }
+
+    #[test]
+    fn the_mpc_sees_the_heading_of_the_object_on_the_bumper() {
+        let solo = pushing_on(1);
+        let o = [0.4, 0.2, 0.3];
+        let r = solo.pusher.robot_pose(o, 1);
+        // The object where the plan has it: the robot's own heading.
+        let h = solo.heading_through_object(r, o).unwrap();
+        assert!(wrap_angle(h - r[2]).abs() < 1e-12, "{h} against {}", r[2]);
+        // The object turned 0.1 rad on the bumper (about the robot, which has not turned):
+        // the robot is 0.1 rad behind the heading the planned contact asks for.
+        let turned = [o[0], o[1], o[2] + 0.1];
+        let h = solo.heading_through_object(r, turned).unwrap();
+        assert!((wrap_angle(h - r[2]) - 0.1).abs() < 1e-12, "{}", wrap_angle(h - r[2]));
+        // Turned as far as a lost contact: the robot's own heading (the watch re-plans).
+        let lost = [o[0], o[1], o[2] + LOST_ANGLE_RAD + 0.01];
+        assert_eq!(solo.heading_through_object(r, lost), None);
+        // Off a push, never.
+        let mut solo = solo;
+        solo.phase = Phase::Approach;
+        assert_eq!(solo.heading_through_object(r, turned), None);
     }
 }

@@ -67,8 +67,9 @@ pub struct PushParams {
     /// (1 = use the measurement as it is).
     pub pose_filter_gain: f64,
     /// The LTV MPC's QP solver: "condensed" (the errors eliminated, a dense dual
-    /// active-set solve) or "clarabel" (the sparse interior point); the same QP.
-    pub mpc_solver: MpcSolver,
+    /// active-set solve) or "clarabel" (the sparse interior point); the same QP. Unset:
+    /// condensed, or clarabel with `contact = "forces"` (see [`PushParams::solver`]).
+    pub mpc_solver: Option<MpcSolver>,
     /// The pushing constraint while pushing: "curvature" ((2.57), §2.4.7) or "forces"
     /// (the contact forces in the decision variable and (2.53), §2.4.6; clarabel only).
     pub contact: PushContact,
@@ -87,9 +88,21 @@ pub enum PushContact {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MpcSolver {
-    #[default]
     Clarabel,
+    #[default]
     Condensed,
+}
+
+impl PushParams {
+    /// The solver in force: the one asked for, else the condensed one, which the
+    /// contact-force MPC's decision variable (§2.4.6) does not fit: it runs on clarabel.
+    pub fn solver(&self) -> MpcSolver {
+        match (self.mpc_solver, self.contact) {
+            (Some(s), _) => s,
+            (None, PushContact::Forces) => MpcSolver::Clarabel,
+            (None, PushContact::Curvature) => MpcSolver::Condensed,
+        }
+    }
 }
 
 impl Default for PushParams {
@@ -109,7 +122,7 @@ impl Default for PushParams {
             preemptive_tries: 8,
             corrections: 0,
             pose_filter_gain: 0.25,
-            mpc_solver: MpcSolver::default(),
+            mpc_solver: None,
             contact: PushContact::default(),
         }
     }

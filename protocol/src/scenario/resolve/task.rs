@@ -191,7 +191,7 @@ pub(super) fn controller(cx: &Ctx, c: Option<Spanned<ControllerSpec>>) -> Result
     if pp.mpc_horizon < 2 {
         return cx.err(Some(csp), "controller.push.mpc_horizon", "must be at least 2");
     }
-    if pp.contact == PushContact::Forces && pp.mpc_solver == MpcSolver::Condensed {
+    if pp.contact == PushContact::Forces && pp.mpc_solver == Some(MpcSolver::Condensed) {
         return cx.err(Some(csp.clone()), "controller.push.contact", "\"forces\" runs on mpc_solver = \"clarabel\"");
     }
     let tp = &controller.track;
