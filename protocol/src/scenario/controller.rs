@@ -205,3 +205,30 @@ impl Default for TrackParams {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_solver_in_force() {
+        let p = PushParams::default();
+        assert_eq!(p.solver(), MpcSolver::Condensed, "unset, with (2.57): condensed");
+        let forces = PushParams { contact: PushContact::Forces, ..p.clone() };
+        assert_eq!(forces.solver(), MpcSolver::Clarabel, "unset, with contact forces: clarabel");
+        let asked = PushParams { mpc_solver: Some(MpcSolver::Clarabel), ..p };
+        assert_eq!(asked.solver(), MpcSolver::Clarabel, "what is asked for");
+        // From a file: forces with the condensed solver asked for is refused, unset is fine.
+        let file = |push: &str| {
+            format!(
+                "name = \"t\"\n[arena]\nx = [-1.0, 1.0]\ny = [-1.0, 1.0]\n[task]\nmode = \"goto\"\n\
+                 [[robots]]\npose = [0.0, 0.0, 0.0]\ngoal = [0.5, 0.5]\n[controller.push]\n{push}\n"
+            )
+        };
+        assert!(crate::scenario::parse("f.toml", &file("contact = \"forces\"")).is_ok());
+        let e = crate::scenario::parse("f.toml", &file("contact = \"forces\"\nmpc_solver = \"condensed\""))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("controller.push.contact") && e.contains("clarabel"), "{e}");
+    }
+}
