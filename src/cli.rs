@@ -281,7 +281,7 @@ pub enum Cmd {
         #[arg(long, default_value = "runs", value_name = "DIR")]
         out: PathBuf,
         /// The LTV MPC's QP solver: `clarabel` or `condensed`.
-        #[arg(long, default_value = "clarabel", value_parser = ["clarabel", "condensed"])]
+        #[arg(long, default_value = "condensed", value_parser = ["clarabel", "condensed"])]
         mpc_solver: String,
     },
     /// Plan a push scenario without running it: the pushes (side, start, end, points,

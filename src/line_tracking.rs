@@ -36,9 +36,9 @@ fn scenario() -> protocol::Scenario {
 }
 
 /// Track the line y = `offset` (the robot starts on y = 0 with the box in front) for
-/// 1.2 m at 3 cm/s, with or without (2.57).
+/// 1.2 m at 3 cm/s, with or without (2.57), on the default solver (the condensed one).
 pub fn run(offset: f64, constrained: bool) -> LineRun {
-    run_with(offset, constrained, QpSolver::Clarabel)
+    run_with(offset, constrained, QpSolver::Condensed)
 }
 
 /// [`run`] with the LTV MPC's QP taken by `solver`.

@@ -91,9 +91,21 @@ where
     }
 }
 
+/// Whether this process runs all of Zenoh's work on one thread
+/// ([`pushswarm::session::ZENOH_RUNTIME`]): role processes, the launcher of a
+/// multi-process run and the bench. The launcher of in-process runs and campaigns keeps
+/// Zenoh's default runtimes: with every session of a run (two runs in a campaign) on one
+/// thread, one in-process run of 135 lost the simulator's final report (cause not
+/// established), which the default runtimes have not shown over many campaigns.
+fn one_zenoh_thread(cmd: &Cmd) -> bool {
+    match cmd {
+        Cmd::Run { in_process, .. } | Cmd::Demo { in_process, .. } => !in_process,
+        Cmd::Campaign { .. } => false,
+        _ => true,
+    }
+}
+
 fn main() -> ExitCode {
-    // Before any thread starts (none reads the environment yet).
-    pushswarm::session::use_one_zenoh_thread();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()),
@@ -101,6 +113,11 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // Before any thread starts (none reads the environment yet: the tracing subscriber
+    // and the parser start none).
+    if one_zenoh_thread(&cli.cmd) {
+        pushswarm::session::use_one_zenoh_thread();
+    }
     // A panic anywhere on this thread is an internal error (exit 3), not Rust's 101; the
     // default hook has printed where it was.
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(cli.cmd))) {

@@ -7,21 +7,26 @@ use std::path::Path;
 /// The default router endpoint on loopback.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
-/// Zenoh's runtimes in every `pushswarm` process: every Zenoh task (receiving, sending,
+/// Zenoh's runtimes in a role process (and the launcher of a multi-process run): every Zenoh task (receiving, sending,
 /// accepting, the session's own work) on one worker thread. A role answers each message
 /// in the subscriber's callback and publishes from there; with sending on the same thread
 /// the send task runs right after the callback returns instead of waking a thread of its
 /// own, and a router forwards what it reads without waking another. With twenty role
 /// processes on two cores those wake-ups were most of what a tick cost (docs/performance.md).
-/// Nothing done in a callback waits for Zenoh to make progress: a `put` blocks only on a
-/// full send queue, which the link drains between ticks, and work that may take seconds
-/// goes to a thread of its own (the agent's slow steps).
+/// What it costs: a `put` that finds a link's send queue full waits for the send task,
+/// which now runs on the waiting thread, so it waits out Zenoh's `wait_before_close` (5 s)
+/// and the link is closed: a consumer that stops reading is dropped after a 5 s stall of
+/// its process (for the router, of the run) where before only its link stalled. A run's
+/// messages are far below a queue's 16 batches of 64 KB per tick, so this takes a process
+/// that has stopped reading. Work that may take seconds goes to a thread of its own (the
+/// agent's slow steps), so that a callback does not hold the thread past Zenoh's lease.
 pub const ZENOH_RUNTIME: &str =
     "(rx: (worker_threads: 1), tx: (handover: rx), app: (handover: rx), acc: (handover: rx), net: (handover: rx))";
 
 /// Gives this process [`ZENOH_RUNTIME`] unless the `ZENOH_RUNTIME` variable is set already
-/// (the user's choice wins; role processes inherit it). Call first thing in `main`, before
-/// any thread starts: Zenoh reads the variable when it first starts its runtimes.
+/// (the user's choice wins; role processes inherit it). Only for `main`, before any thread
+/// starts: Zenoh reads the variable when it first starts its runtimes, and setting the
+/// environment beside other threads is unsound.
 pub fn use_one_zenoh_thread() {
     if std::env::var_os("ZENOH_RUNTIME").is_none() {
         std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);

@@ -111,15 +111,17 @@ impl Solo {
     /// is the object's planned path carried to the robot through a fixed contact, so an
     /// object that has turned on the bumper is a heading error the robot can take out,
     /// where the robot's own heading hides it (a box that pivots a tenth of a radian on the
-    /// last push then ends that far off the target's heading). `None` off a push, or when
-    /// the object has turned so far that the contact is being lost (its watch re-plans).
+    /// last push then ends that far off the target's heading). `None` off a push. The
+    /// difference from the robot's own heading is held within the contact watch's
+    /// `LOST_ANGLE_RAD`, beyond which the contact counts as being lost and a re-plan
+    /// follows: the MPC's error does not jump while that happens.
     pub(super) fn heading_through_object(&self, r: Pose, o: Pose) -> Option<f64> {
         if self.phase != Phase::Pushing {
             return None;
         }
         let seg = self.current.as_ref()?;
-        let h = self.pusher.robot_pose(o, seg.side)[2];
-        (wrap_angle(h - r[2]).abs() < LOST_ANGLE_RAD).then_some(h)
+        let turn = wrap_angle(self.pusher.robot_pose(o, seg.side)[2] - r[2]);
+        Some(wrap_angle(r[2] + turn.clamp(-LOST_ANGLE_RAD, LOST_ANGLE_RAD)))
     }
 
     /// (2.57) while pushing: r_lim± of the side and the object's lateral offset in the
@@ -200,11 +202,25 @@ mod tests {
         let turned = [o[0], o[1], o[2] + 0.1];
         let h = solo.heading_through_object(r, turned).unwrap();
         assert!((wrap_angle(h - r[2]) - 0.1).abs() < 1e-12, "{}", wrap_angle(h - r[2]));
-        // Turned as far as a lost contact: the robot's own heading (the watch re-plans).
-        let lost = [o[0], o[1], o[2] + LOST_ANGLE_RAD + 0.01];
-        assert_eq!(solo.heading_through_object(r, lost), None);
-        // Off a push, never.
+        let back = [o[0], o[1], o[2] - 0.2];
+        let h = solo.heading_through_object(r, back).unwrap();
+        assert!((wrap_angle(h - r[2]) + 0.2).abs() < 1e-12, "{}", wrap_angle(h - r[2]));
+        // Turned beyond what the contact watch allows: held at its limit.
+        let lost = [o[0], o[1], o[2] + LOST_ANGLE_RAD + 0.2];
+        let h = solo.heading_through_object(r, lost).unwrap();
+        assert!((wrap_angle(h - r[2]) - LOST_ANGLE_RAD).abs() < 1e-12);
+        // Across ±π: a robot heading just below π, the object turned past it; the result is
+        // wrapped and 0.1 rad on.
+        let o_pi = [o[0], o[1], wrap_angle(o[2] + (std::f64::consts::PI - 0.05) - r[2])];
+        let r_pi = solo.pusher.robot_pose(o_pi, 1);
+        assert!((r_pi[2] - (std::f64::consts::PI - 0.05)).abs() < 1e-9, "{}", r_pi[2]);
+        let h = solo.heading_through_object(r_pi, [o_pi[0], o_pi[1], o_pi[2] + 0.1]).unwrap();
+        assert!((h - (-std::f64::consts::PI + 0.05)).abs() < 1e-9, "{h}");
+        // Off a push, or with no push under way, never.
         let mut solo = solo;
+        solo.current = None;
+        assert_eq!(solo.heading_through_object(r, turned), None);
+        solo.current = Some(Segment { side: 1, path: Vec::new(), start: [0.0; 3], preemptive: false });
         solo.phase = Phase::Approach;
         assert_eq!(solo.heading_through_object(r, turned), None);
     }

@@ -68,7 +68,8 @@ pub struct PushParams {
     pub pose_filter_gain: f64,
     /// The LTV MPC's QP solver: "condensed" (the errors eliminated, a dense dual
     /// active-set solve) or "clarabel" (the sparse interior point); the same QP. Unset:
-    /// condensed, or clarabel with `contact = "forces"` (see [`PushParams::solver`]).
+    /// condensed, or clarabel with `contact = "forces"` (see [`PushParams::solver`]); a
+    /// resolved scenario always names the one in force.
     pub mpc_solver: Option<MpcSolver>,
     /// The pushing constraint while pushing: "curvature" ((2.57), §2.4.7) or "forces"
     /// (the contact forces in the decision variable and (2.53), §2.4.6; clarabel only).
@@ -84,12 +85,11 @@ pub enum PushContact {
     Forces,
 }
 
-/// The LTV MPC's QP solver (`controller.push.mpc_solver`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+/// The LTV MPC's QP solver (`controller.push.mpc_solver`; unset, [`PushParams::solver`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MpcSolver {
     Clarabel,
-    #[default]
     Condensed,
 }
 
@@ -225,7 +225,10 @@ mod tests {
                  [[robots]]\npose = [0.0, 0.0, 0.0]\ngoal = [0.5, 0.5]\n[controller.push]\n{push}\n"
             )
         };
-        assert!(crate::scenario::parse("f.toml", &file("contact = \"forces\"")).is_ok());
+        let sc = crate::scenario::parse("f.toml", &file("contact = \"forces\"")).unwrap();
+        assert_eq!(sc.controller.push.mpc_solver, Some(MpcSolver::Clarabel), "resolved: named");
+        let sc = crate::scenario::parse("f.toml", &file("")).unwrap();
+        assert_eq!(sc.controller.push.mpc_solver, Some(MpcSolver::Condensed));
         let e = crate::scenario::parse("f.toml", &file("contact = \"forces\"\nmpc_solver = \"condensed\""))
             .unwrap_err()
             .to_string();

@@ -164,7 +164,7 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
 
 /// `[controller]`: gains positive, fractions in range.
 pub(super) fn controller(cx: &Ctx, c: Option<Spanned<ControllerSpec>>) -> Result<ControllerSpec> {
-    let (csp, controller) = split(c);
+    let (csp, mut controller) = split(c);
     let g = &controller.goto;
     positive(cx, &csp, "controller.goto.gain", g.gain)?;
     positive(cx, &csp, "controller.goto.lookahead_m", g.lookahead_m)?;
@@ -194,6 +194,9 @@ pub(super) fn controller(cx: &Ctx, c: Option<Spanned<ControllerSpec>>) -> Result
     if pp.contact == PushContact::Forces && pp.mpc_solver == Some(MpcSolver::Condensed) {
         return cx.err(Some(csp.clone()), "controller.push.contact", "\"forces\" runs on mpc_solver = \"clarabel\"");
     }
+    // The solver in force, named in the resolved scenario (what goes on the wire, into the
+    // recording and to agents of older builds, which know no unset solver).
+    controller.push.mpc_solver = Some(controller.push.solver());
     let tp = &controller.track;
     if let Some(mu) = tp.model_wheel_friction {
         positive(cx, &csp, "controller.track.model_wheel_friction", mu)?;
