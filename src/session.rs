@@ -7,8 +7,8 @@ use std::path::Path;
 /// The default router endpoint on loopback.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
-/// Zenoh's runtimes in a role process (and the launcher of a multi-process run): every Zenoh task (receiving, sending,
-/// accepting, the session's own work) on one worker thread. A role answers each message
+/// Zenoh's runtimes in a role process (and the launcher of a multi-process run): every
+/// Zenoh task (receiving, sending, accepting, the session's own work) on one worker thread. A role answers each message
 /// in the subscriber's callback and publishes from there; with sending on the same thread
 /// the send task runs right after the callback returns instead of waking a thread of its
 /// own, and a router forwards what it reads without waking another. With twenty role

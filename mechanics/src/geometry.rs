@@ -65,12 +65,17 @@ pub fn contains(poly: &[P2], p: P2) -> bool {
     inside
 }
 
-/// Distance from `p` to the segment `a`–`b`.
-pub fn dist_to_segment(p: P2, a: P2, b: P2) -> f64 {
+/// The point of the segment `a`–`b` nearest to `p`.
+pub fn closest_on_segment(p: P2, a: P2, b: P2) -> P2 {
     let ab = sub(b, a);
     let l2 = dot(ab, ab);
     let t = if l2 > 0.0 { (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
-    dist(p, [a[0] + t * ab[0], a[1] + t * ab[1]])
+    [a[0] + t * ab[0], a[1] + t * ab[1]]
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+pub fn dist_to_segment(p: P2, a: P2, b: P2) -> f64 {
+    dist(p, closest_on_segment(p, a, b))
 }
 
 /// Distance from `p` to the polygon's boundary.

@@ -196,25 +196,17 @@ fn integrate(poly: &[P2], g: &Gaussian) -> Option<(Moments, f64)> {
 /// The distance from the origin to the convex polygon `v` and the unit direction to its
 /// nearest point ((0, [1, 0]) when the origin is inside).
 fn nearest(v: &[P2]) -> (f64, P2) {
+    if geo::contains(v, [0.0, 0.0]) {
+        return (0.0, [1.0, 0.0]);
+    }
     let n = v.len();
-    let (mut pos, mut neg) = (false, false);
     let mut best = (f64::INFINITY, [1.0, 0.0]);
     for i in 0..n {
-        let (p, q) = (v[i], v[(i + 1) % n]);
-        let turn = geo::cross(p, q);
-        pos |= turn > 0.0;
-        neg |= turn < 0.0;
-        let e = geo::sub(q, p);
-        let len2 = geo::dot(e, e);
-        let t = if len2 > 0.0 { (-geo::dot(p, e) / len2).clamp(0.0, 1.0) } else { 0.0 };
-        let c = [p[0] + t * e[0], p[1] + t * e[1]];
-        let d = c[0].hypot(c[1]);
+        let c = geo::closest_on_segment([0.0, 0.0], v[i], v[(i + 1) % n]);
+        let d = geo::norm(c);
         if d < best.0 {
             best = (d, if d > 0.0 { [c[0] / d, c[1] / d] } else { [1.0, 0.0] });
         }
-    }
-    if !(pos && neg) {
-        return (0.0, [1.0, 0.0]); // every edge turns the same way round the origin
     }
     best
 }

@@ -116,24 +116,25 @@ impl Solo {
     /// `LOST_ANGLE_RAD`, beyond which the contact counts as being lost and a re-plan
     /// follows: the MPC's error does not jump while that happens.
     pub(super) fn heading_through_object(&self, r: Pose, o: Pose) -> Option<f64> {
-        if self.phase != Phase::Pushing {
-            return None;
-        }
-        let seg = self.current.as_ref()?;
-        let turn = wrap_angle(self.pusher.robot_pose(o, seg.side)[2] - r[2]);
+        let (_, planned) = self.planned_contact(o)?;
+        let turn = wrap_angle(planned[2] - r[2]);
         Some(wrap_angle(r[2] + turn.clamp(-LOST_ANGLE_RAD, LOST_ANGLE_RAD)))
+    }
+
+    /// While pushing: the pushed side, and where the robot would be with the object at
+    /// `o` on it as planned.
+    fn planned_contact(&self, o: Pose) -> Option<(usize, Pose)> {
+        let seg = self.current.as_ref().filter(|_| self.phase == Phase::Pushing)?;
+        Some((seg.side, self.pusher.robot_pose(o, seg.side)))
     }
 
     /// (2.57) while pushing: r_lim± of the side and the object's lateral offset in the
     /// robot's frame, measured now, relative to the planned contact.
     pub(super) fn push_constraint(&self, r: Pose, o: Pose) -> Option<PushConstraint> {
-        if self.phase != Phase::Pushing {
-            return None;
-        }
-        let seg = self.current.as_ref()?;
-        let lim = self.pusher.sides[seg.side].limits;
+        let (side, planned) = self.planned_contact(o)?;
+        let lim = self.pusher.sides[side].limits;
         let y_in = |robot: Pose| -(robot[2].sin()) * (o[0] - robot[0]) + robot[2].cos() * (o[1] - robot[1]);
-        let nominal = y_in(self.pusher.robot_pose(o, seg.side));
+        let nominal = y_in(planned);
         Some(PushConstraint { r_plus: lim.plus, r_minus: lim.minus, y_or: y_in(r) - nominal })
     }
 
