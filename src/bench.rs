@@ -307,23 +307,23 @@ pub fn mpc_step(horizon: usize, steps: usize) -> MpcBench {
 }
 
 /// The per-tick force distribution of thesis (3.22)–(3.24) for `contacts` robots on the
-/// thesis's ellipse (semi-axes 0.5, 0.2, μ_c 0.2): NNLS over the friction-cone edges for a
-/// desired wrench that changes every step, with the ridge that makes it unique.
-/// Returns (median, p99) in µs over `steps` solves.
-pub fn force_qp_us(contacts: usize, steps: usize) -> (f64, f64) {
-    use mechanics::grasp::{nnls, Contact};
+/// thesis's ellipse (semi-axes 0.5, 0.2, μ_c 0.2) for a desired wrench that changes every
+/// step, as the controller calls it: unbounded (`max_force` infinite: NNLS over the
+/// friction-cone edges, with the ridge that makes it unique), or with each robot's force
+/// within `max_force` N (clarabel). Returns (median, p99) in µs over `steps` solves.
+pub fn force_qp_us(contacts: usize, steps: usize, max_force: f64) -> (f64, f64) {
+    use mechanics::grasp::{control, Contact};
     let angles: Vec<f64> = (0..contacts).map(|i| 3.6 + 1.5 * i as f64 / contacts.max(1) as f64).collect();
     let cs: Vec<Contact> = angles.iter().map(|a| Contact::on_ellipse(0.5, 0.2, *a)).collect();
-    let cols: Vec<[f64; 3]> = cs.iter().flat_map(|c| c.cone_edges(0.2).map(|e| c.wrench(e))).collect();
     let mut times = Vec::with_capacity(steps);
     let mut sink = 0.0;
     for k in 0..steps {
         let t = k as f64 * 0.01;
         let w = [1.5 + 0.3 * t.sin(), 0.4 * (0.7 * t).cos(), 0.05 * (1.3 * t).sin()];
         let t0 = std::time::Instant::now();
-        let s = nnls::solve(&cols, w, 1e-4);
+        let (_, residual) = control::distribute_within(&cs, 0.2, w, 1e-4, max_force);
         times.push(t0.elapsed().as_secs_f64() * 1e6);
-        sink += s.residual;
+        sink += residual;
     }
     std::hint::black_box(sink);
     mechanics::stats::median_p99(&mut times)

@@ -313,9 +313,14 @@ pub enum Cmd {
     /// Place a team scenario's robots for its task (thesis §3.2.1, (3.16)-(3.19)): the
     /// contact angles that give the object the wrench each motion of the task needs with
     /// the least force, the robots apart; a global grid search, then a pattern search from
-    /// the best grid points. Prints the optimum and the scenario's own contacts. Exit 1
-    /// when no placement is admissible.
-    #[command(after_help = "Example:\n  pushswarm team-optimise scenarios/thesis/ch3-bspline-3-guess.toml")]
+    /// the best grid points. Prints the optimum and the scenario's own contacts. With
+    /// --closed-loop, then a pattern search whose cost is the object's tracking error in
+    /// whole runs of the scenario (the plant and the force controller), from the
+    /// scenario's own contacts and from the model's optimum. Exit 1 when no placement is
+    /// admissible.
+    #[command(
+        after_help = "Examples:\n  pushswarm team-optimise scenarios/thesis/ch3-bspline-3-guess.toml\n  pushswarm team-optimise scenarios/thesis/ch3-poly-2-guess.toml --closed-loop"
+    )]
     TeamOptimise {
         /// A scenario with `mode = "team"`.
         scenario: PathBuf,
@@ -339,6 +344,15 @@ pub enum Cmd {
         /// alone keeps them apart).
         #[arg(long, default_value_t = 0.0)]
         min_gap_rad: f64,
+        /// Then refine against the plant: a pattern search over whole runs (the
+        /// transport-free harness), cost the mean RMS position error over
+        /// --closed-loop-seeds, a lost contact costing 1 m.
+        #[arg(long)]
+        closed_loop: bool,
+        /// The seeds of the closed-loop runs (pose noise, friction mismatch); keep them
+        /// apart from the seeds the placement is judged on.
+        #[arg(long, value_delimiter = ',', default_value = "101,102,103,104")]
+        closed_loop_seeds: Vec<u64>,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.

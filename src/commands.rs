@@ -194,16 +194,21 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
 /// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
 /// a team scenario's object, task and number of robots, by the global search of
 /// `mechanics::grasp::optimise`; prints the optimum beside the scenario's own contacts.
-pub fn team_optimise(
-    path: &Path,
-    grid: usize,
-    polish: usize,
-    effort: f64,
-    clearance_m: f64,
-    slip_rad: f64,
-    min_gap_rad: f64,
-) -> ExitCode {
+/// `pushswarm team-optimise`'s options (see its `--help`).
+pub struct PlacementOptions {
+    pub grid: usize,
+    pub polish: usize,
+    pub effort: f64,
+    pub clearance_m: f64,
+    pub slip_rad: f64,
+    pub min_gap_rad: f64,
+    /// The closed-loop refinement's seeds, when it is asked for.
+    pub closed_loop: Option<Vec<u64>>,
+}
+
+pub fn team_optimise(path: &Path, opts: &PlacementOptions) -> ExitCode {
     use mechanics::grasp::optimise::{Placed, Placement};
+    let PlacementOptions { grid, polish, effort, clearance_m, slip_rad, min_gap_rad, .. } = *opts;
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
@@ -244,8 +249,7 @@ pub fn team_optimise(
         limit_surface: team::limit_surface(o),
         twists: &twists,
         effort_weight: effort,
-        // The wheels' grip: μ_wheel m g, less 10 % for the robot's own acceleration.
-        max_force_n: 0.9 * sc.robot_model.wheel_friction * sc.robot_model.mass * 9.81,
+        max_force_n: team::grip(&sc.robot_model),
         slip_rad,
     };
     let describe = |name: &str, c: &Placed| {
@@ -269,11 +273,58 @@ pub fn team_optimise(
     match found {
         Some(o) => {
             describe(&format!("optimum ({} grid placements, {polish} refined, {took:.2} s)", o.evaluated), &o.best);
-            ExitCode::SUCCESS
+            match &opts.closed_loop {
+                None => ExitCode::SUCCESS,
+                Some(seeds) => closed_loop_placement(path, seeds, &own, &o.best.angles, &|a| p.admissible(a).is_some()),
+            }
         }
         None => {
             println!("no admissible placement of {} robots ({took:.2} s)", t.contacts.len());
             ExitCode::from(1)
         }
     }
+}
+
+/// `team-optimise --closed-loop`: the pattern search over whole runs from the scenario's
+/// own contacts and from the model's optimum (`closed_loop`).
+fn closed_loop_placement(
+    path: &Path,
+    seeds: &[u64],
+    own: &[f64],
+    model: &[f64],
+    admissible: &dyn Fn(&[f64]) -> bool,
+) -> ExitCode {
+    if seeds.is_empty() || seeds.len() > 20 {
+        return bad_input(format!("--closed-loop-seeds: {} seeds; give 1 to 20", seeds.len()));
+    }
+    let src = match std::fs::read_to_string(path) {
+        Ok(s) => s,
+        Err(e) => return bad_input(format!("{}: {e}", path.display())),
+    };
+    let file = path.display().to_string();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cl = crate::closed_loop::ClosedLoop { src: &src, file: &file, seeds, threads };
+    let t0 = std::time::Instant::now();
+    let Some(out) = cl.search(&[own.to_vec(), model.to_vec()], 0.2, 0.025, admissible) else {
+        println!("closed loop: neither start is admissible");
+        return ExitCode::from(1);
+    };
+    let took = t0.elapsed().as_secs_f64();
+    let show = |a: &[f64]| a.iter().map(|x| (x * 1e4).round() / 1e4).collect::<Vec<_>>();
+    for (name, s) in ["scenario's contacts", "model's optimum"].iter().zip(&out.starts) {
+        println!(
+            "closed loop, {name}: contacts {:?} rad, tracking RMS {:.4} m (mean of seeds {seeds:?}), {} runs failed",
+            show(&s.angles),
+            s.cost,
+            s.failed
+        );
+    }
+    println!(
+        "closed-loop optimum ({} runs, {took:.1} s): contacts {:?} rad, tracking RMS {:.4} m (mean of seeds {seeds:?}), {} runs failed",
+        out.runs,
+        show(&out.best.angles),
+        out.best.cost,
+        out.best.failed
+    );
+    ExitCode::SUCCESS
 }

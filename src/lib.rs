@@ -7,6 +7,7 @@ pub mod bench;
 pub mod bench_cmds;
 pub mod bus;
 pub mod campaign;
+pub mod closed_loop;
 pub mod commands;
 pub mod exit;
 pub mod harness;

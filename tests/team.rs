@@ -143,6 +143,27 @@ async fn optimised_contacts_track_the_bspline_better_than_the_thesis_guess() {
     assert!(pr < 0.2 * gr && pr < 0.1, "QP residual: optimised {pr:.3} N, guess {gr:.3} N");
 }
 
+/// `team-optimise --closed-loop` checked on a seed it did not see: on the two-robot
+/// polynomial, the contacts it placed against the plant (seeds 101–104) track the object
+/// at least twice as well as the initial guess and the model's optimum (3.16) on the
+/// file's seed 1, and keep their contacts.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn contacts_placed_against_the_plant_track_the_polynomial_better_on_an_unseen_seed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, dir: &str| {
+        let (path, out) = (scenario(&format!("thesis/{name}.toml")), tmp.path().join(dir));
+        async move { run_in(&path, &out, Layout::Harness).await }
+    };
+    let guess = run("ch3-poly-2-guess", "g").await;
+    let model = run("ch3-poly-2-opt", "o").await;
+    let placed = run("ch3-poly-2-loop", "l").await;
+    for o in [&guess, &model, &placed] {
+        assert!(o.summary.success && m(o, "contact_losses") == 0.0, "{:?}", o.summary.reason);
+    }
+    let (g, o, l) = (m(&guess, "tracking_rms_m"), m(&model, "tracking_rms_m"), m(&placed, "tracking_rms_m"));
+    assert!(l < 0.5 * g && l < 0.5 * o, "RMS position error: placed {l:.4} m, guess {g:.4} m, model {o:.4} m");
+}
+
 /// The coordinator publishes each robot's assignment on `assign/<id>` with the team task,
 /// over real Zenoh sessions: the recording holds one per robot, each the task's contact
 /// for that robot.

@@ -5,7 +5,8 @@
 //!   row of D fixed;
 //! - (3.21): the friction feed-forward f_μ(v_d), with the desired velocity throughout;
 //! - (3.22)–(3.24): the contact forces inside their friction cones that best give a
-//!   desired object wrench (NNLS over the cones' edges);
+//!   desired object wrench (NNLS over the cones' edges), and the same with each robot's
+//!   force bounded by what its wheels can push with (a second-order cone program);
 //! - (3.25): each robot's velocity command, with the contact's own force block.
 
 use super::nnls;
@@ -74,6 +75,94 @@ pub fn distribute(contacts: &[Contact], mu: f64, desired: Wrench, ridge: f64) ->
     (forces, s.residual)
 }
 
+/// (3.22)–(3.24) with each contact's force held within `max_force` (N): min ½‖F_d −
+/// G F̂ Λ‖² + ½ε‖Λ‖² over Λ ⪰ 0 with ‖F̂ᵢ Λᵢ‖ ≤ f_max at every contact i, a second-order
+/// cone program solved by clarabel. Returns what [`distribute`] returns, and is
+/// [`distribute`] when `max_force` is infinite.
+///
+/// Departs from the printed problem, which has no bound: the thesis's robots are
+/// velocity-commanded points that give any force, while an e-puck's wheels slip at
+/// about 1.2 N. Unbounded, the QP may ask one robot for more than it can give; that
+/// robot then gives its grip and the torque the others were to balance it with goes
+/// unmet. Bounded, the others take what it cannot give, as far as the cones and the
+/// torque allow (`the_grip_bound_moves_force_to_the_robot_that_has_some_left`).
+pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: f64, max_force: f64) -> (Vec<P2>, f64) {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus,
+    };
+    if !max_force.is_finite() || contacts.is_empty() {
+        return distribute(contacts, mu, desired, ridge);
+    }
+    let edges: Vec<[P2; 2]> = contacts.iter().map(|c| c.cone_edges(mu)).collect();
+    let cols: Vec<Wrench> = contacts.iter().zip(&edges).flat_map(|(c, e)| [c.wrench(e[0]), c.wrench(e[1])]).collect();
+    let k = cols.len();
+    // P = AᵀA + εI (upper triangle), q = −Aᵀ F_d.
+    let p_rows: Vec<Vec<f64>> = (0..k)
+        .map(|i| {
+            (0..k)
+                .map(|j| {
+                    if j < i {
+                        0.0
+                    } else {
+                        (0..3).map(|r| cols[i][r] * cols[j][r]).sum::<f64>() + if i == j { ridge } else { 0.0 }
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let q: Vec<f64> = cols.iter().map(|c| -(0..3).map(|r| c[r] * desired[r]).sum::<f64>()).collect();
+    // Rows: −Λ + s = 0, s ⪰ 0; then per contact (f_max, F̂ᵢ Λᵢ) in the cone ‖(fx, fy)‖ ≤ f_max.
+    let mut a_rows: Vec<Vec<f64>> = Vec::with_capacity(k + 3 * contacts.len());
+    let mut b = Vec::with_capacity(k + 3 * contacts.len());
+    for j in 0..k {
+        let mut row = vec![0.0; k];
+        row[j] = -1.0;
+        a_rows.push(row);
+        b.push(0.0);
+    }
+    for (i, e) in edges.iter().enumerate() {
+        a_rows.push(vec![0.0; k]);
+        b.push(max_force);
+        for (along0, along1) in e[0].iter().zip(&e[1]) {
+            let mut row = vec![0.0; k];
+            row[2 * i] = -along0;
+            row[2 * i + 1] = -along1;
+            a_rows.push(row);
+            b.push(0.0);
+        }
+    }
+    let mut cones = vec![NonnegativeConeT(k)];
+    cones.extend(contacts.iter().map(|_| SecondOrderConeT(3)));
+    let settings = DefaultSettingsBuilder::default().verbose(false).build().expect("valid clarabel settings");
+    let p_mat = CscMatrix::from(p_rows.iter().map(|r| r.iter()));
+    let a_mat = CscMatrix::from(a_rows.iter().map(|r| r.iter()));
+    let lambda = match DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings) {
+        Ok(mut solver) => {
+            solver.solve();
+            match solver.solution.status {
+                SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                    solver.solution.x.iter().map(|v| v.max(0.0)).collect::<Vec<f64>>()
+                }
+                // Λ = 0 is always feasible: no force rather than an unchecked one.
+                _ => vec![0.0; k],
+            }
+        }
+        Err(_) => vec![0.0; k],
+    };
+    let forces: Vec<P2> = edges
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let (a, b) = (lambda[2 * i], lambda[2 * i + 1]);
+            [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]]
+        })
+        .collect();
+    let given: Wrench = std::array::from_fn(|r| (0..k).map(|j| cols[j][r] * lambda[j]).sum::<f64>());
+    let residual = (0..3).map(|r| (desired[r] - given[r]).powi(2)).sum::<f64>().sqrt();
+    (forces, residual)
+}
+
 /// Robot i's velocity command, (3.25) as the text means it: u = K_P (p* − p) + K_V
 /// R(θ_o) f, the force it must give (object frame) turned into the world. (3.25) prints
 /// R_o G(Θ) F_ci, a 3 × 2n matrix times a 2-vector; the force block of contact i's
@@ -137,6 +226,49 @@ mod tests {
         // Pulling is impossible: the best is no force at all, residual ‖F_d‖.
         let (f, r) = distribute(&cs, 0.2, [-1.0, 0.0, 0.0], 1e-6);
         assert!((r - 1.0).abs() < 1e-6 && f.iter().all(|v| v[0].abs() < 1e-9 && v[1].abs() < 1e-9));
+    }
+
+    #[test]
+    fn the_grip_bound_moves_force_to_the_robot_that_has_some_left() {
+        // Two contacts behind the ellipse, a push that wants 2 N forward and a turn: the
+        // unbounded distribution asks one robot for more than 1.2 N.
+        let cs = [Contact::on_ellipse(0.5, 0.2, PI - 0.3), Contact::on_ellipse(0.5, 0.2, PI + 0.3)];
+        let want = [2.2, 0.0, 0.05];
+        let (free, r_free) = distribute(&cs, 0.2, want, 1e-6);
+        let norm = |f: &P2| f[0].hypot(f[1]);
+        assert!(free.iter().any(|f| norm(f) > 1.2) && r_free < 1e-3, "{free:?} {r_free}");
+        let (held, r_held) = distribute_within(&cs, 0.2, want, 1e-6, 1.2);
+        for (c, f) in cs.iter().zip(&held) {
+            let t = c.tangent();
+            let (fn_, ft) = (f[0] * c.n[0] + f[1] * c.n[1], f[0] * t[0] + f[1] * t[1]);
+            assert!(norm(f) <= 1.2 + 1e-6, "over the grip: {held:?}");
+            assert!(fn_ > 0.0 && ft.abs() <= 0.2 * fn_ + 1e-6, "outside its cone: {f:?}");
+        }
+        // Within the bound it is the best there is: no better than unbounded, and no
+        // worse than the unbounded forces each cut to the grip (what the plant does).
+        assert!(r_held >= r_free - 1e-9);
+        let cut: Vec<P2> = free
+            .iter()
+            .map(|f| if norm(f) > 1.2 { [f[0] * 1.2 / norm(f), f[1] * 1.2 / norm(f)] } else { *f })
+            .collect();
+        let given = |fs: &[P2]| -> Wrench {
+            let mut w = [0.0; 3];
+            for (c, f) in cs.iter().zip(fs) {
+                let wi = c.wrench(*f);
+                (0..3).for_each(|r| w[r] += wi[r]);
+            }
+            w
+        };
+        let res = |fs: &[P2]| (0..3).map(|r| (want[r] - given(fs)[r]).powi(2)).sum::<f64>().sqrt();
+        assert!((res(&held) - r_held).abs() < 1e-9);
+        assert!(r_held < res(&cut) - 1e-3, "bounded {r_held} against cut {}", res(&cut));
+        // A wrench within the grip comes out as the unbounded one does.
+        let (a, ra) = distribute_within(&cs, 0.2, [1.0, 0.0, 0.0], 1e-6, 1.2);
+        let (b, rb) = distribute(&cs, 0.2, [1.0, 0.0, 0.0], 1e-6);
+        assert!(ra < 1e-3 && rb < 1e-3);
+        assert!(a.iter().zip(&b).all(|(x, y)| (x[0] - y[0]).abs() < 1e-4 && (x[1] - y[1]).abs() < 1e-4), "{a:?} {b:?}");
+        // No bound: the NNLS itself.
+        assert_eq!(distribute_within(&cs, 0.2, want, 1e-6, f64::INFINITY), distribute(&cs, 0.2, want, 1e-6));
     }
 
     #[test]

@@ -209,12 +209,22 @@ pub struct ForceTask<'a> {
     pub limit_surface: mechanics::grasp::LimitSurface,
     pub contact_mu: f64,
     pub radius: f64,
+    /// The most one robot can push with, N ([`grip`]).
+    pub max_force_n: f64,
+}
+
+/// The most a robot can push with: its wheels' grip on the floor, μ_wheel m g, less 10 %
+/// for the robot's own acceleration (the force distribution's bound and the contact
+/// placement's).
+pub fn grip(model: &RobotModel) -> f64 {
+    0.9 * model.wheel_friction * model.mass * 9.81
 }
 
 /// The object wrench the force procedure asks for at time `t` and what the contacts
 /// give of it: (3.20) with the pose and velocity errors rotated into the body frame (the
 /// comparison in (3.22) is with a body wrench), plus the feed-forward (3.21) at the
-/// desired body twist; then (3.22)–(3.24) over every contact. Returns each contact's
+/// desired body twist; then (3.22)–(3.24) over every contact, each robot's force within
+/// its grip (`max_force_n`). Returns each contact's
 /// force (object frame, in `task.contacts`' order) and the QP's residual ‖F_o,d − G F_c‖
 /// (N). The agents and the coordinator call it on the same frame: deterministic, so all
 /// agree without a message.
@@ -230,8 +240,8 @@ pub fn force_distribution(object: &crate::ObjectState, task: &ForceTask, t: f64)
     let g = &task.gains;
     let wrench: [f64; 3] = std::array::from_fn(|i| g.kp[i] * eb[i] + g.kd[i] * evb[i] + ff[i]); // (3.20)
     let contacts: Vec<Contact> = task.contacts.iter().map(|k| Contact { p: k.point, n: k.normal }).collect();
-    mechanics::grasp::control::distribute(&contacts, task.contact_mu, wrench, 1e-4)
-    // (3.22)–(3.24)
+    mechanics::grasp::control::distribute_within(&contacts, task.contact_mu, wrench, 1e-4, task.max_force_n)
+    // (3.22)–(3.24), within each robot's grip
 }
 
 impl<'a> ForceTask<'a> {
@@ -255,6 +265,7 @@ impl<'a> ForceTask<'a> {
             limit_surface: limit_surface(o),
             contact_mu: contact_mu(o, &sc.robot_model),
             radius: sc.robot_model.body_radius,
+            max_force_n: grip(&sc.robot_model),
         })
     }
 }
@@ -315,6 +326,9 @@ mod force_tests {
             limit_surface: mechanics::grasp::LimitSurface::new(0.6, 0.3, 0.0072, 9.81),
             contact_mu: 0.2,
             radius: 0.05,
+            // The frames, not the grip: near the ellipse's tip the normals are steep, and
+            // μ m g along the long axis takes 1.7 N from each robot.
+            max_force_n: f64::INFINITY,
         }
     }
 

@@ -1,0 +1,200 @@
+//! Contact placement checked against the plant (`pushswarm team-optimise --closed-loop`):
+//! a pattern search over the contact angles Θ whose cost is the object's tracking error
+//! in whole runs of the scenario, through the transport-free harness (the plant, the
+//! agents' force controller and the coordinator's judgement, as `pushswarm run
+//! --transport none` runs them).
+//!
+//! Why: (3.16) scores a placement by the quasi-static force balance along the task, and
+//! in our plant that model does not rank placements as the closed loop does. On the
+//! two-robot polynomial task its optimum tracks no better than the initial guess, while
+//! placements it rejects (one robot needs 1.3 N at one sample, above the grip) track
+//! three times better, because the force controller's corrections, the contacts'
+//! sliding and the wheels' grip decide the error there, and the model sees none of them.
+//! The thesis's optimiser starts from its initial guess and descends; this one starts
+//! from the scenario's own contacts and from the model's optimum, and keeps the better.
+//!
+//! The cost of Θ is the mean over `seeds` of the run's RMS position error (m), plus 1 for
+//! every run that loses a contact or does not end. The seeds draw the scenario's pose
+//! noise and friction mismatch; choose them apart from the seeds a placement is then
+//! judged on (the default, 101–104, is not among the campaigns' 1–5).
+
+use protocol::keys::Keys;
+use protocol::scenario::{self, Scenario};
+use std::collections::HashMap;
+use std::f64::consts::TAU;
+
+/// One placement's closed-loop cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored {
+    /// Θ, decreasing, in [0, 2π).
+    pub angles: Vec<f64>,
+    /// Mean over the seeds of the RMS position error, plus 1 per failed run, m.
+    pub cost: f64,
+    /// Runs of this placement that lost a contact or did not end.
+    pub failed: usize,
+}
+
+/// The search's set-up.
+pub struct ClosedLoop<'a> {
+    /// The scenario file's text and name (for the loader's messages).
+    pub src: &'a str,
+    pub file: &'a str,
+    pub seeds: &'a [u64],
+    /// Threads running candidates at once.
+    pub threads: usize,
+}
+
+/// The search's outcome and what it cost.
+pub struct Outcome {
+    pub best: Scored,
+    /// Each start's own cost, in the order given.
+    pub starts: Vec<Scored>,
+    pub runs: usize,
+}
+
+impl ClosedLoop<'_> {
+    /// The scenario with the robots at Θ, for `seed`.
+    fn scenario(&self, angles: &[f64], seed: u64) -> Result<Scenario, String> {
+        let mut doc: toml::Table = toml::from_str(self.src).map_err(|e| format!("{}: {e}", self.file))?;
+        let task = doc.get_mut("task").and_then(|t| t.as_table_mut()).ok_or("no [task] table")?;
+        let rounded = angles.iter().map(|a| toml::Value::Float((a * 1e4).round() / 1e4)).collect();
+        task.insert("contacts".into(), toml::Value::Array(rounded));
+        let src = toml::to_string(&doc).map_err(|e| e.to_string())?;
+        scenario::parse_with_seed(self.file, &src, Some(seed)).map_err(|e| e.to_string())
+    }
+
+    /// One run's RMS position error, or `None` when it lost a contact or did not end.
+    fn run(&self, angles: &[f64], seed: u64) -> Option<f64> {
+        let sc = self.scenario(angles, seed).ok()?;
+        let keys = Keys::new("closed-loop").ok()?;
+        let summary_key = keys.summary();
+        let mut summary = None;
+        let ran = crate::harness::Harness::new(&sc, keys).run(&mut |k, b| {
+            if k == summary_key {
+                summary = protocol::decode::<protocol::RunSummary>(b).ok();
+            }
+            Ok(())
+        });
+        let s = summary.filter(|_| ran.is_ok())?;
+        let m = &s.metrics;
+        (s.success && m.contact_losses == Some(0)).then_some(m.tracking_rms_m).flatten()
+    }
+
+    /// Θ's cost over the seeds.
+    fn score(&self, angles: &[f64]) -> Scored {
+        let (mut sum, mut failed) = (0.0, 0);
+        for &seed in self.seeds {
+            match self.run(angles, seed) {
+                Some(rms) => sum += rms,
+                None => {
+                    sum += 1.0;
+                    failed += 1;
+                }
+            }
+        }
+        Scored { angles: angles.to_vec(), cost: sum / self.seeds.len().max(1) as f64, failed }
+    }
+
+    /// Scores every candidate, `threads` at a time, each placement once (a cache keyed
+    /// by Θ to 1e-4 rad); returns them in order.
+    fn score_all(&self, cands: &[Vec<f64>], cache: &mut HashMap<Vec<i64>, Scored>) -> Vec<Scored> {
+        let key = |a: &[f64]| a.iter().map(|x| (x * 1e4).round() as i64).collect::<Vec<_>>();
+        let todo: Vec<&Vec<f64>> = {
+            let mut seen = std::collections::HashSet::new();
+            cands.iter().filter(|c| !cache.contains_key(&key(c)) && seen.insert(key(c))).collect()
+        };
+        let threads = self.threads.max(1);
+        let chunk = todo.len().div_ceil(threads).max(1);
+        let done: Vec<Scored> = std::thread::scope(|s| {
+            let handles: Vec<_> = todo
+                .chunks(chunk)
+                .map(|part| s.spawn(move || part.iter().map(|c| self.score(c)).collect::<Vec<_>>()))
+                .collect();
+            handles.into_iter().flat_map(|h| h.join().expect("a closed-loop run panicked")).collect()
+        });
+        for d in done {
+            cache.insert(key(&d.angles), d);
+        }
+        cands.iter().map(|c| cache[&key(c)].clone()).collect()
+    }
+
+    /// The pattern search: from each start, poll every angle ± the step (in parallel),
+    /// move to the best improvement, else halve the step, from `step` down to `min_step`
+    /// (rad). Θ stays decreasing (relabelled when a robot crosses θ = 0) and
+    /// `admissible` (the robots fit: the model's clearance and spacing).
+    pub fn search(
+        &self,
+        starts: &[Vec<f64>],
+        step: f64,
+        min_step: f64,
+        admissible: &dyn Fn(&[f64]) -> bool,
+    ) -> Option<Outcome> {
+        let mut cache = HashMap::new();
+        let starts: Vec<Vec<f64>> = starts.iter().map(|s| normalised(s)).filter(|s| admissible(s)).collect();
+        let scored = self.score_all(&starts, &mut cache);
+        let mut best: Option<Scored> = None;
+        for start in &scored {
+            let mut here = start.clone();
+            let mut h = step;
+            while h >= min_step {
+                let polls: Vec<Vec<f64>> = (0..here.angles.len())
+                    .flat_map(|i| [h, -h].map(|d| (i, d)))
+                    .map(|(i, d)| {
+                        let mut a = here.angles.clone();
+                        a[i] += d;
+                        normalised(&a)
+                    })
+                    .filter(|a| admissible(a))
+                    .collect();
+                let better = self
+                    .score_all(&polls, &mut cache)
+                    .into_iter()
+                    .filter(|c| c.cost < here.cost)
+                    .min_by(|a, b| a.cost.total_cmp(&b.cost));
+                match better {
+                    Some(c) => here = c,
+                    None => h /= 2.0,
+                }
+            }
+            if best.as_ref().is_none_or(|b| here.cost < b.cost) {
+                best = Some(here);
+            }
+        }
+        let runs = cache.len() * self.seeds.len();
+        best.map(|best| Outcome { best, starts: scored, runs })
+    }
+}
+
+/// Θ in [0, 2π), decreasing.
+fn normalised(a: &[f64]) -> Vec<f64> {
+    let mut a: Vec<f64> = a.iter().map(|x| x.rem_euclid(TAU)).collect();
+    a.sort_by(|x, y| y.total_cmp(x));
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SCENARIO: &str = include_str!("../scenarios/thesis/ch3-poly-2-guess.toml");
+
+    #[test]
+    fn a_placement_is_scored_by_the_runs_it_gives() {
+        let cl = ClosedLoop { src: SCENARIO, file: "ch3-poly-2-guess.toml", seeds: &[101], threads: 1 };
+        // The scenario as written and the same contacts through the search's rewrite: the
+        // same run, so the same error as the file's own run with that seed.
+        let own = protocol::scenario::parse_with_seed("f", SCENARIO, Some(101)).unwrap();
+        let protocol::scenario::TaskSpec::Team(t) = &own.task else { panic!("a team task") };
+        let rewritten = cl.scenario(&t.contacts, 101).unwrap();
+        assert_eq!(own.robots, rewritten.robots);
+        let guess = cl.score(&t.contacts);
+        assert_eq!(guess.failed, 0);
+        assert!(guess.cost > 0.001 && guess.cost < 0.1, "{guess:?}");
+        // Both robots on one side, facing away from the push: the object is not moved
+        // along its path, so the error is the path's length scale, or a contact is lost.
+        let wrong = cl.score(&[1.2, 0.6]);
+        assert!(wrong.cost > 5.0 * guess.cost, "{wrong:?} against {guess:?}");
+        // Overlapping robots are refused by the loader: a failed run, not a panic.
+        assert_eq!(cl.score(&[5.5, 5.5]).failed, 1);
+    }
+}
