@@ -310,8 +310,9 @@ pub fn mpc_step(horizon: usize, steps: usize) -> MpcBench {
 /// thesis's ellipse (semi-axes 0.5, 0.2, μ_c 0.2) for a desired wrench that changes every
 /// step, as the controller calls it: unbounded (`max_force` infinite: NNLS over the
 /// friction-cone edges, with the ridge that makes it unique), or with each robot's force
-/// within `max_force` N (clarabel). Returns (median, p99) in µs over `steps` solves.
-pub fn force_qp_us(contacts: usize, steps: usize, max_force: f64) -> (f64, f64) {
+/// within `max_force` N (the NNLS's answer when it is within, else clarabel), the wrench
+/// scaled by `scale`. Returns (median, p99) in µs over `steps` solves.
+pub fn force_qp_us(contacts: usize, steps: usize, max_force: f64, scale: f64) -> (f64, f64) {
     use mechanics::grasp::{control, Contact};
     let angles: Vec<f64> = (0..contacts).map(|i| 3.6 + 1.5 * i as f64 / contacts.max(1) as f64).collect();
     let cs: Vec<Contact> = angles.iter().map(|a| Contact::on_ellipse(0.5, 0.2, *a)).collect();
@@ -319,7 +320,7 @@ pub fn force_qp_us(contacts: usize, steps: usize, max_force: f64) -> (f64, f64) 
     let mut sink = 0.0;
     for k in 0..steps {
         let t = k as f64 * 0.01;
-        let w = [1.5 + 0.3 * t.sin(), 0.4 * (0.7 * t).cos(), 0.05 * (1.3 * t).sin()];
+        let w = [1.5 + 0.3 * t.sin(), 0.4 * (0.7 * t).cos(), 0.05 * (1.3 * t).sin()].map(|v| scale * v);
         let t0 = std::time::Instant::now();
         let (_, residual) = control::distribute_within(&cs, 0.2, w, 1e-4, max_force);
         times.push(t0.elapsed().as_secs_f64() * 1e6);

@@ -35,11 +35,12 @@ pub fn line_tracking(offset: f64, out: &Path, condensed: bool) -> ExitCode {
 /// `bench-force-qp`: the team force distribution per tick and the contact placement.
 pub fn force_qp() -> ExitCode {
     for n in [2usize, 3, 5] {
-        let (med, p99) = crate::bench::force_qp_us(n, 20_000, f64::INFINITY);
-        let (bmed, bp99) = crate::bench::force_qp_us(n, 5_000, 1.2);
+        let (med, p99) = crate::bench::force_qp_us(n, 20_000, f64::INFINITY, 1.0);
+        // The wrench n times over, about 1.5 N per robot: over the grip, the cone program.
+        let (bmed, bp99) = crate::bench::force_qp_us(n, 5_000, 1.2, n as f64);
         println!(
-            "force distribution (3.22), {n} contacts: unbounded (NNLS) median {med:.2} µs, p99 {p99:.2} µs; \
-             within a 1.2 N grip (clarabel) median {bmed:.1} µs, p99 {bp99:.1} µs"
+            "force distribution (3.22), {n} contacts: within the grip (NNLS) median {med:.2} µs, p99 {p99:.2} µs; \
+             beyond a 1.2 N grip (clarabel) median {bmed:.1} µs, p99 {bp99:.1} µs"
         );
     }
     for n in [2usize, 3] {

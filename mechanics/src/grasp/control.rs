@@ -78,7 +78,7 @@ pub fn distribute(contacts: &[Contact], mu: f64, desired: Wrench, ridge: f64) ->
 /// (3.22)–(3.24) with each contact's force held within `max_force` (N): min ½‖F_d −
 /// G F̂ Λ‖² + ½ε‖Λ‖² over Λ ⪰ 0 with ‖F̂ᵢ Λᵢ‖ ≤ f_max at every contact i, a second-order
 /// cone program solved by clarabel. Returns what [`distribute`] returns, and is
-/// [`distribute`] when `max_force` is infinite.
+/// [`distribute`] when that is within the bound (or `max_force` is infinite).
 ///
 /// Departs from the printed problem, which has no bound: the thesis's robots are
 /// velocity-commanded points that give any force, while an e-puck's wheels slip at
@@ -91,8 +91,12 @@ pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: 
     use clarabel::solver::{
         DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus,
     };
-    if !max_force.is_finite() || contacts.is_empty() {
-        return distribute(contacts, mu, desired, ridge);
+    // The unbounded solution, when it is within the bound, is the bounded one too (the
+    // same objective on a smaller set that still holds it): the cone program only runs
+    // when a robot is asked for more than its grip.
+    let free = distribute(contacts, mu, desired, ridge);
+    if !max_force.is_finite() || free.0.iter().all(|f| f[0].hypot(f[1]) <= max_force) {
+        return free;
     }
     let edges: Vec<[P2; 2]> = contacts.iter().map(|c| c.cone_edges(mu)).collect();
     let cols: Vec<Wrench> = contacts.iter().zip(&edges).flat_map(|(c, e)| [c.wrench(e[0]), c.wrench(e[1])]).collect();
@@ -262,13 +266,32 @@ mod tests {
         let res = |fs: &[P2]| (0..3).map(|r| (want[r] - given(fs)[r]).powi(2)).sum::<f64>().sqrt();
         assert!((res(&held) - r_held).abs() < 1e-9);
         assert!(r_held < res(&cut) - 1e-3, "bounded {r_held} against cut {}", res(&cut));
-        // A wrench within the grip comes out as the unbounded one does.
-        let (a, ra) = distribute_within(&cs, 0.2, [1.0, 0.0, 0.0], 1e-6, 1.2);
-        let (b, rb) = distribute(&cs, 0.2, [1.0, 0.0, 0.0], 1e-6);
-        assert!(ra < 1e-3 && rb < 1e-3);
-        assert!(a.iter().zip(&b).all(|(x, y)| (x[0] - y[0]).abs() < 1e-4 && (x[1] - y[1]).abs() < 1e-4), "{a:?} {b:?}");
-        // No bound: the NNLS itself.
+        // A wrench within the grip is the unbounded one's, and no bound is the NNLS itself.
+        let within = [1.0, 0.0, 0.0];
+        assert_eq!(distribute_within(&cs, 0.2, within, 1e-6, 1.2), distribute(&cs, 0.2, within, 1e-6));
         assert_eq!(distribute_within(&cs, 0.2, want, 1e-6, f64::INFINITY), distribute(&cs, 0.2, want, 1e-6));
+        // No feasible force pair does better: 200 000 random pairs inside the cones and
+        // the grip (a simple LCG: the crate has no random numbers).
+        let objective = |fs: &[P2]| 0.5 * res(fs).powi(2);
+        let best = objective(&held);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut unit = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..200_000 {
+            let fs: Vec<P2> = cs
+                .iter()
+                .map(|c| {
+                    let e = c.cone_edges(0.2);
+                    let (a, b) = (1.25 * unit(), 1.25 * unit());
+                    [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]]
+                })
+                .collect();
+            if fs.iter().all(|f| norm(f) <= 1.2) {
+                assert!(objective(&fs) >= best - 1e-6, "{fs:?} beats {held:?}");
+            }
+        }
     }
 
     #[test]
