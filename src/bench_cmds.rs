@@ -39,7 +39,7 @@ pub fn force_qp() -> ExitCode {
         // The wrench n times over, about 1.5 N per robot: over the grip, the cone program.
         let (bmed, bp99) = crate::bench::force_qp_us(n, 5_000, 1.2, n as f64);
         println!(
-            "force distribution (3.22), {n} contacts: within the grip (NNLS) median {med:.2} µs, p99 {p99:.2} µs; \
+            "force distribution (3.22), {n} contacts: unbounded (the NNLS, whose answer stands when no robot is asked beyond its grip) median {med:.2} µs, p99 {p99:.2} µs; \
              beyond a 1.2 N grip (clarabel) median {bmed:.1} µs, p99 {bp99:.1} µs"
         );
     }

@@ -349,9 +349,10 @@ pub enum Cmd {
         /// --closed-loop-seeds, a lost contact costing 1 m.
         #[arg(long)]
         closed_loop: bool,
-        /// The seeds of the closed-loop runs (pose noise, friction mismatch); keep them
-        /// apart from the seeds the placement is judged on.
-        #[arg(long, value_delimiter = ',', default_value = "101,102,103,104")]
+        /// The seeds of the closed-loop runs (they draw the scenario's pose noise, and its
+        /// friction mismatch where it has one); keep them apart from the seeds the
+        /// placement is judged on.
+        #[arg(long, value_delimiter = ',', default_value = "101,102,103,104", requires = "closed_loop")]
         closed_loop_seeds: Vec<u64>,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare

@@ -7,15 +7,16 @@
 //! Why: (3.16) scores a placement by the quasi-static force balance along the task, and
 //! in our plant that model does not rank placements as the closed loop does. On the
 //! two-robot polynomial task its optimum tracks no better than the initial guess, while
-//! placements it rejects (one robot needs 1.3 N at one sample, above the grip) track
+//! placements it penalises (one robot needs 1.3 N at one sample, above the grip) track
 //! three times better, because the force controller's corrections, the contacts'
 //! sliding and the wheels' grip decide the error there, and the model sees none of them.
 //! The thesis's optimiser starts from its initial guess and descends; this one starts
 //! from the scenario's own contacts and from the model's optimum, and keeps the better.
 //!
-//! The cost of Θ is the mean over `seeds` of the run's RMS position error (m), plus 1 for
-//! every run that loses a contact or does not end. The seeds draw the scenario's pose
-//! noise and friction mismatch; choose them apart from the seeds a placement is then
+//! The cost of Θ is the mean over `seeds` of each run's RMS position error (m), a run that
+//! loses a contact, does not end or panics counting as 1 m. The seeds draw the scenario's
+//! pose noise (and its friction mismatch, where it has one); choose them apart from the
+//! seeds a placement is then
 //! judged on (the default, 101–104, is not among the campaigns' 1–5).
 
 use protocol::keys::Keys;
@@ -28,7 +29,7 @@ use std::f64::consts::TAU;
 pub struct Scored {
     /// Θ, decreasing, in [0, 2π).
     pub angles: Vec<f64>,
-    /// Mean over the seeds of the RMS position error, plus 1 per failed run, m.
+    /// Mean over the seeds of the RMS position error, a failed run counting as 1, m.
     pub cost: f64,
     /// Runs of this placement that lost a contact or did not end.
     pub failed: usize,
@@ -47,8 +48,8 @@ pub struct ClosedLoop<'a> {
 /// The search's outcome and what it cost.
 pub struct Outcome {
     pub best: Scored,
-    /// Each start's own cost, in the order given.
-    pub starts: Vec<Scored>,
+    /// Each start's own cost, in the order given (`None`: not admissible, not searched).
+    pub starts: Vec<Option<Scored>>,
     pub runs: usize,
 }
 
@@ -80,11 +81,12 @@ impl ClosedLoop<'_> {
         (s.success && m.contact_losses == Some(0)).then_some(m.tracking_rms_m).flatten()
     }
 
-    /// Θ's cost over the seeds.
+    /// Θ's cost over the seeds. A run that panics is a failed run, not the search's end.
     fn score(&self, angles: &[f64]) -> Scored {
         let (mut sum, mut failed) = (0.0, 0);
         for &seed in self.seeds {
-            match self.run(angles, seed) {
+            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.run(angles, seed)));
+            match ran.ok().flatten() {
                 Some(rms) => sum += rms,
                 None => {
                     sum += 1.0;
@@ -110,7 +112,7 @@ impl ClosedLoop<'_> {
                 .chunks(chunk)
                 .map(|part| s.spawn(move || part.iter().map(|c| self.score(c)).collect::<Vec<_>>()))
                 .collect();
-            handles.into_iter().flat_map(|h| h.join().expect("a closed-loop run panicked")).collect()
+            handles.into_iter().flat_map(|h| h.join().expect("a closed-loop worker panicked outside a run")).collect()
         });
         for d in done {
             cache.insert(key(&d.angles), d);
@@ -130,10 +132,13 @@ impl ClosedLoop<'_> {
         admissible: &dyn Fn(&[f64]) -> bool,
     ) -> Option<Outcome> {
         let mut cache = HashMap::new();
-        let starts: Vec<Vec<f64>> = starts.iter().map(|s| normalised(s)).filter(|s| admissible(s)).collect();
-        let scored = self.score_all(&starts, &mut cache);
+        let starts: Vec<Option<Vec<f64>>> =
+            starts.iter().map(|s| Some(normalised(s)).filter(|s| admissible(s))).collect();
+        let kept: Vec<Vec<f64>> = starts.iter().flatten().cloned().collect();
+        let mut scored = self.score_all(&kept, &mut cache).into_iter();
+        let starts: Vec<Option<Scored>> = starts.iter().map(|s| s.as_ref().and_then(|_| scored.next())).collect();
         let mut best: Option<Scored> = None;
-        for start in &scored {
+        for start in starts.iter().flatten() {
             let mut here = start.clone();
             let mut h = step;
             while h >= min_step {
@@ -161,7 +166,7 @@ impl ClosedLoop<'_> {
             }
         }
         let runs = cache.len() * self.seeds.len();
-        best.map(|best| Outcome { best, starts: scored, runs })
+        best.map(|best| Outcome { best, starts, runs })
     }
 }
 
@@ -182,19 +187,35 @@ mod tests {
     fn a_placement_is_scored_by_the_runs_it_gives() {
         let cl = ClosedLoop { src: SCENARIO, file: "ch3-poly-2-guess.toml", seeds: &[101], threads: 1 };
         // The scenario as written and the same contacts through the search's rewrite: the
-        // same run, so the same error as the file's own run with that seed.
-        let own = protocol::scenario::parse_with_seed("f", SCENARIO, Some(101)).unwrap();
+        // same resolved scenario, seed included, so the same run.
+        let own = protocol::scenario::parse_with_seed("ch3-poly-2-guess.toml", SCENARIO, Some(101)).unwrap();
         let protocol::scenario::TaskSpec::Team(t) = &own.task else { panic!("a team task") };
-        let rewritten = cl.scenario(&t.contacts, 101).unwrap();
-        assert_eq!(own.robots, rewritten.robots);
+        assert_eq!(own, cl.scenario(&t.contacts, 101).unwrap());
+        assert_ne!(own, cl.scenario(&t.contacts, 102).unwrap(), "the seed is the search's");
         let guess = cl.score(&t.contacts);
         assert_eq!(guess.failed, 0);
         assert!(guess.cost > 0.001 && guess.cost < 0.1, "{guess:?}");
-        // Both robots on one side, facing away from the push: the object is not moved
-        // along its path, so the error is the path's length scale, or a contact is lost.
+        // Both robots on the object's far side: they cannot push it along its path.
         let wrong = cl.score(&[1.2, 0.6]);
         assert!(wrong.cost > 5.0 * guess.cost, "{wrong:?} against {guess:?}");
         // Overlapping robots are refused by the loader: a failed run, not a panic.
         assert_eq!(cl.score(&[5.5, 5.5]).failed, 1);
+    }
+
+    #[test]
+    fn the_search_descends_from_its_admissible_starts() {
+        let cl = ClosedLoop { src: SCENARIO, file: "ch3-poly-2-guess.toml", seeds: &[101], threads: 2 };
+        // Robots more than a radian apart only, so the second start is refused.
+        let apart = |a: &[f64]| (a[0] - a[1]).abs() > 1.0;
+        let (guess, close) = (vec![5.4978, 3.927], vec![5.0, 4.5]);
+        let out = cl.search(&[guess.clone(), close], 0.2, 0.1, &apart).expect("the guess is admissible");
+        let start = out.starts[0].clone().expect("the guess is a start");
+        assert!(out.starts[1].is_none(), "{:?}", out.starts[1]);
+        assert_eq!(start.angles, guess);
+        // The polynomial's valley is near θ₁ 5.9 rad, three times better than the guess
+        // (scripts/ch3_plant_grid.py): steps of 0.2 rad reach it.
+        assert!(out.best.cost < 0.5 * start.cost, "{:?} from {start:?}", out.best);
+        assert!(apart(&out.best.angles) && out.best.angles[0] > out.best.angles[1]);
+        assert!(out.runs >= 5, "{} runs", out.runs);
     }
 }

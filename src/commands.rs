@@ -191,9 +191,6 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
     }
 }
 
-/// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
-/// a team scenario's object, task and number of robots, by the global search of
-/// `mechanics::grasp::optimise`; prints the optimum beside the scenario's own contacts.
 /// `pushswarm team-optimise`'s options (see its `--help`).
 pub struct PlacementOptions {
     pub grid: usize,
@@ -206,9 +203,18 @@ pub struct PlacementOptions {
     pub closed_loop: Option<Vec<u64>>,
 }
 
+/// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
+/// a team scenario's object, task and number of robots, by the global search of
+/// `mechanics::grasp::optimise`; prints the optimum beside the scenario's own contacts,
+/// then, with `closed_loop`, the placement against the plant ([`crate::closed_loop`]).
 pub fn team_optimise(path: &Path, opts: &PlacementOptions) -> ExitCode {
     use mechanics::grasp::optimise::{Placed, Placement};
     let PlacementOptions { grid, polish, effort, clearance_m, slip_rad, min_gap_rad, .. } = *opts;
+    if let Some(seeds) = &opts.closed_loop {
+        if seeds.is_empty() || seeds.len() > 20 {
+            return bad_input(format!("--closed-loop-seeds: {} seeds; give 1 to 20", seeds.len()));
+        }
+    }
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
         Ok(s) => s,
@@ -294,9 +300,6 @@ fn closed_loop_placement(
     model: &[f64],
     admissible: &dyn Fn(&[f64]) -> bool,
 ) -> ExitCode {
-    if seeds.is_empty() || seeds.len() > 20 {
-        return bad_input(format!("--closed-loop-seeds: {} seeds; give 1 to 20", seeds.len()));
-    }
     let src = match std::fs::read_to_string(path) {
         Ok(s) => s,
         Err(e) => return bad_input(format!("{}: {e}", path.display())),
@@ -312,12 +315,15 @@ fn closed_loop_placement(
     let took = t0.elapsed().as_secs_f64();
     let show = |a: &[f64]| a.iter().map(|x| (x * 1e4).round() / 1e4).collect::<Vec<_>>();
     for (name, s) in ["scenario's contacts", "model's optimum"].iter().zip(&out.starts) {
-        println!(
-            "closed loop, {name}: contacts {:?} rad, tracking RMS {:.4} m (mean of seeds {seeds:?}), {} runs failed",
-            show(&s.angles),
-            s.cost,
-            s.failed
-        );
+        match s {
+            Some(s) => println!(
+                "closed loop, {name}: contacts {:?} rad, tracking RMS {:.4} m (mean of seeds {seeds:?}), {} runs failed",
+                show(&s.angles),
+                s.cost,
+                s.failed
+            ),
+            None => println!("closed loop, {name}: not admissible, not a start"),
+        }
     }
     println!(
         "closed-loop optimum ({} runs, {took:.1} s): contacts {:?} rad, tracking RMS {:.4} m (mean of seeds {seeds:?}), {} runs failed",

@@ -57,7 +57,7 @@ impl LimitSurface {
 }
 
 /// The contact forces of (3.22)–(3.24): min ½‖F_d − G F_c‖² over F_c = F̂_c Λ, Λ ≥ 0,
-/// plus ε‖Λ‖² (the 3 × 2n problem has many minimisers; the Tikhonov term picks the
+/// plus ½ε‖Λ‖² (the 3 × 2n problem has many minimisers; the Tikhonov term picks the
 /// least effort, as R does in (3.16)). Returns each contact's force (object frame) and
 /// the residual ‖F_d − G F_c‖ (what Fig. 3.15 plots).
 pub fn distribute(contacts: &[Contact], mu: f64, desired: Wrench, ridge: f64) -> (Vec<P2>, f64) {
@@ -141,18 +141,32 @@ pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: 
     let settings = DefaultSettingsBuilder::default().verbose(false).build().expect("valid clarabel settings");
     let p_mat = CscMatrix::from(p_rows.iter().map(|r| r.iter()));
     let a_mat = CscMatrix::from(a_rows.iter().map(|r| r.iter()));
-    let lambda = match DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings) {
+    let solved = match DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings) {
         Ok(mut solver) => {
             solver.solve();
-            match solver.solution.status {
-                SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                    solver.solution.x.iter().map(|v| v.max(0.0)).collect::<Vec<f64>>()
-                }
-                // Λ = 0 is always feasible: no force rather than an unchecked one.
-                _ => vec![0.0; k],
-            }
+            matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+                .then(|| solver.solution.x.iter().map(|v| v.max(0.0)).collect::<Vec<f64>>())
         }
-        Err(_) => vec![0.0; k],
+        Err(_) => None,
+    };
+    let Some(lambda) = solved else {
+        // Should the solver fail: the unbounded forces, each cut to the grip (inside its
+        // cone and the bound, what the plant would give of them).
+        let forces: Vec<P2> = free
+            .0
+            .iter()
+            .map(|f| {
+                let k = (max_force / f[0].hypot(f[1])).min(1.0);
+                [k * f[0], k * f[1]]
+            })
+            .collect();
+        let mut given = [0.0; 3];
+        for (c, f) in contacts.iter().zip(&forces) {
+            let w = c.wrench(*f);
+            (0..3).for_each(|r| given[r] += w[r]);
+        }
+        let residual = (0..3).map(|r| (desired[r] - given[r]).powi(2)).sum::<f64>().sqrt();
+        return (forces, residual);
     };
     let forces: Vec<P2> = edges
         .iter()
