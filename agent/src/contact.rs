@@ -20,13 +20,21 @@ pub fn measure(outline: &[P2], bumper_width: f64, me: &Pose2, o: &Pose2) -> Opti
         let (dx, dy) = (q[0] - me.x, q[1] - me.y);
         [c * dx + s * dy, -s * dx + c * dy]
     };
-    let placed = mechanics::geometry::transform(outline, o.x, o.y, o.theta);
-    let pts: Vec<P2> = placed.into_iter().map(to_robot).collect();
+    // Vertex i in the robot's frame: placed as `geometry::transform` places it, without
+    // building the polygon (this runs every tick).
+    let (so, co) = o.theta.sin_cos();
+    let pt = |i: usize| {
+        let p = outline[i];
+        to_robot([o.x + co * p[0] - so * p[1], o.y + so * p[0] + co * p[1]])
+    };
     // The edge whose outward normal points most nearly back at the robot (−x).
-    let n = pts.len();
+    let n = outline.len();
+    if n == 0 {
+        return None;
+    }
     let (mut best, mut best_dot) = (0, f64::INFINITY);
     for i in 0..n {
-        let (a, b) = (pts[i], pts[(i + 1) % n]);
+        let (a, b) = (pt(i), pt((i + 1) % n));
         let len = (b[0] - a[0]).hypot(b[1] - a[1]).max(1e-12);
         // Counter-clockwise outline: outward normal = edge direction turned right.
         let nx = (b[1] - a[1]) / len;
@@ -35,7 +43,7 @@ pub fn measure(outline: &[P2], bumper_width: f64, me: &Pose2, o: &Pose2) -> Opti
             best = i;
         }
     }
-    let (a, b) = (pts[best], pts[(best + 1) % n]);
+    let (a, b) = (pt(best), pt((best + 1) % n));
     let half = bumper_width / 2.0;
     let lo = a[1].min(b[1]).max(-half);
     let hi = a[1].max(b[1]).min(half);
