@@ -324,36 +324,8 @@ pub enum Cmd {
     TeamOptimise {
         /// A scenario with `mode = "team"`.
         scenario: PathBuf,
-        /// Grid angles per turn (36: every 10°).
-        #[arg(long, default_value_t = 36)]
-        grid: usize,
-        /// How many of the best grid placements the pattern search refines.
-        #[arg(long, default_value_t = 20)]
-        polish: usize,
-        /// ρ, the force effort's weight against the wrench residual.
-        #[arg(long, default_value_t = 0.01)]
-        effort: f64,
-        /// The robots' centres at least 2 r + this apart, m.
-        #[arg(long, default_value_t = 0.005)]
-        clearance_m: f64,
-        /// The cost is averaged over each contact slid by ± this along the boundary, rad
-        /// (robustness to the contacts' sliding; 0, the default, turns it off).
-        #[arg(long, default_value_t = 0.0)]
-        slip_rad: f64,
-        /// ε of (3.18): the least angle between successive robots, rad (0: the clearance
-        /// alone keeps them apart).
-        #[arg(long, default_value_t = 0.0)]
-        min_gap_rad: f64,
-        /// Then refine against the plant: a pattern search over whole runs (the
-        /// transport-free harness), cost the mean RMS position error over
-        /// --closed-loop-seeds, a lost contact costing 1 m.
-        #[arg(long)]
-        closed_loop: bool,
-        /// The seeds of the closed-loop runs (they draw the scenario's pose noise, and its
-        /// friction mismatch where it has one); keep them apart from the seeds the
-        /// placement is judged on.
-        #[arg(long, value_delimiter = ',', default_value = "101,102,103,104", requires = "closed_loop")]
-        closed_loop_seeds: Vec<u64>,
+        #[command(flatten)]
+        placement: pushswarm::commands::PlacementOptions,
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.

@@ -191,16 +191,39 @@ pub fn team_select(path: &Path, candidates: usize, form: &str) -> ExitCode {
     }
 }
 
-/// `pushswarm team-optimise`'s options (see its `--help`).
+/// `pushswarm team-optimise`'s options (its `--help` is these fields' docs).
+#[derive(Debug, Clone, clap::Args)]
 pub struct PlacementOptions {
+    /// Grid angles per turn (36: every 10°).
+    #[arg(long, default_value_t = 36)]
     pub grid: usize,
+    /// How many of the best grid placements the pattern search refines.
+    #[arg(long, default_value_t = 20)]
     pub polish: usize,
+    /// ρ, the force effort's weight against the wrench residual.
+    #[arg(long, default_value_t = 0.01)]
     pub effort: f64,
+    /// The robots' centres at least 2 r + this apart, m.
+    #[arg(long, default_value_t = 0.005)]
     pub clearance_m: f64,
+    /// The cost is averaged over each contact slid by ± this along the boundary, rad
+    /// (robustness to the contacts' sliding; 0, the default, turns it off).
+    #[arg(long, default_value_t = 0.0)]
     pub slip_rad: f64,
+    /// ε of (3.18): the least angle between successive robots, rad (0: the clearance
+    /// alone keeps them apart).
+    #[arg(long, default_value_t = 0.0)]
     pub min_gap_rad: f64,
-    /// The closed-loop refinement's seeds, when it is asked for.
-    pub closed_loop: Option<Vec<u64>>,
+    /// Then refine against the plant: a pattern search over whole runs (the
+    /// transport-free harness), cost the mean RMS position error over
+    /// --closed-loop-seeds, a lost contact costing 1 m.
+    #[arg(long)]
+    pub closed_loop: bool,
+    /// The seeds of the closed-loop runs (they draw the scenario's pose noise, and its
+    /// friction mismatch where it has one); keep them apart from the seeds the
+    /// placement is judged on.
+    #[arg(long, value_delimiter = ',', default_value = "101,102,103,104", requires = "closed_loop")]
+    pub closed_loop_seeds: Vec<u64>,
 }
 
 /// `pushswarm team-optimise`: thesis §3.2.1's task-oriented placement (3.16)–(3.19) for
@@ -210,10 +233,9 @@ pub struct PlacementOptions {
 pub fn team_optimise(path: &Path, opts: &PlacementOptions) -> ExitCode {
     use mechanics::grasp::optimise::{Placed, Placement};
     let PlacementOptions { grid, polish, effort, clearance_m, slip_rad, min_gap_rad, .. } = *opts;
-    if let Some(seeds) = &opts.closed_loop {
-        if seeds.is_empty() || seeds.len() > 20 {
-            return bad_input(format!("--closed-loop-seeds: {} seeds; give 1 to 20", seeds.len()));
-        }
+    let seeds = &opts.closed_loop_seeds;
+    if opts.closed_loop && (seeds.is_empty() || seeds.len() > 20) {
+        return bad_input(format!("--closed-loop-seeds: {} seeds; give 1 to 20", seeds.len()));
     }
     use protocol::scenario::{team, TaskSpec};
     let sc = match protocol::scenario::load(path) {
@@ -279,10 +301,10 @@ pub fn team_optimise(path: &Path, opts: &PlacementOptions) -> ExitCode {
     match found {
         Some(o) => {
             describe(&format!("optimum ({} grid placements, {polish} refined, {took:.2} s)", o.evaluated), &o.best);
-            match &opts.closed_loop {
-                None => ExitCode::SUCCESS,
-                Some(seeds) => closed_loop_placement(path, seeds, &own, &o.best.angles, &|a| p.admissible(a).is_some()),
+            if !opts.closed_loop {
+                return ExitCode::SUCCESS;
             }
+            closed_loop_placement(path, seeds, &own, &o.best.angles, &|a| p.admissible(a).is_some())
         }
         None => {
             println!("no admissible placement of {} robots ({took:.2} s)", t.contacts.len());

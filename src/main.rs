@@ -291,28 +291,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
         Cmd::BenchMpc { json } => bench_cmds::mpc(json),
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
-        Cmd::TeamOptimise {
-            scenario,
-            grid,
-            polish,
-            effort,
-            clearance_m,
-            slip_rad,
-            min_gap_rad,
-            closed_loop,
-            closed_loop_seeds,
-        } => commands::team_optimise(
-            &scenario,
-            &commands::PlacementOptions {
-                grid,
-                polish,
-                effort,
-                clearance_m,
-                slip_rad,
-                min_gap_rad,
-                closed_loop: closed_loop.then_some(closed_loop_seeds),
-            },
-        ),
+        Cmd::TeamOptimise { scenario, placement } => commands::team_optimise(&scenario, &placement),
         Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
             let opts = launcher::RecordOptions {
                 run,
