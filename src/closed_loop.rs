@@ -19,10 +19,10 @@
 //! seeds a placement is then
 //! judged on (the default, 101–104, is not among the campaigns' 1–5).
 
+use mechanics::grasp::optimise::normalised;
 use protocol::keys::Keys;
 use protocol::scenario::{self, Scenario};
 use std::collections::HashMap;
-use std::f64::consts::TAU;
 
 /// One placement's closed-loop cost.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,12 +37,13 @@ pub struct Scored {
 
 /// The search's set-up.
 pub struct ClosedLoop<'a> {
-    /// The scenario file's text and name (for the loader's messages).
-    pub src: &'a str,
-    pub file: &'a str,
-    pub seeds: &'a [u64],
+    /// The scenario file, parsed once (each run rewrites its contacts), and its name
+    /// (for the loader's messages).
+    doc: toml::Table,
+    file: &'a str,
+    seeds: &'a [u64],
     /// Threads running candidates at once.
-    pub threads: usize,
+    threads: usize,
 }
 
 /// The search's outcome and what it cost.
@@ -53,10 +54,17 @@ pub struct Outcome {
     pub runs: usize,
 }
 
-impl ClosedLoop<'_> {
+impl<'a> ClosedLoop<'a> {
+    /// The search over the scenario file `src` (named `file`), each placement run with
+    /// every seed of `seeds`, `threads` runs at a time.
+    pub fn new(src: &str, file: &'a str, seeds: &'a [u64], threads: usize) -> Result<Self, String> {
+        let doc = toml::from_str(src).map_err(|e| format!("{file}: {e}"))?;
+        Ok(Self { doc, file, seeds, threads })
+    }
+
     /// The scenario with the robots at Θ, for `seed`.
     fn scenario(&self, angles: &[f64], seed: u64) -> Result<Scenario, String> {
-        let mut doc: toml::Table = toml::from_str(self.src).map_err(|e| format!("{}: {e}", self.file))?;
+        let mut doc = self.doc.clone();
         let task = doc.get_mut("task").and_then(|t| t.as_table_mut()).ok_or("no [task] table")?;
         let rounded = angles.iter().map(|a| toml::Value::Float((a * 1e4).round() / 1e4)).collect();
         task.insert("contacts".into(), toml::Value::Array(rounded));
@@ -170,13 +178,6 @@ impl ClosedLoop<'_> {
     }
 }
 
-/// Θ in [0, 2π), decreasing.
-fn normalised(a: &[f64]) -> Vec<f64> {
-    let mut a: Vec<f64> = a.iter().map(|x| x.rem_euclid(TAU)).collect();
-    a.sort_by(|x, y| y.total_cmp(x));
-    a
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,7 +186,7 @@ mod tests {
 
     #[test]
     fn a_placement_is_scored_by_the_runs_it_gives() {
-        let cl = ClosedLoop { src: SCENARIO, file: "ch3-poly-2-guess.toml", seeds: &[101], threads: 1 };
+        let cl = ClosedLoop::new(SCENARIO, "ch3-poly-2-guess.toml", &[101], 1).unwrap();
         // The scenario as written and the same contacts through the search's rewrite: the
         // same resolved scenario, seed included, so the same run.
         let own = protocol::scenario::parse_with_seed("ch3-poly-2-guess.toml", SCENARIO, Some(101)).unwrap();
@@ -204,7 +205,7 @@ mod tests {
 
     #[test]
     fn the_search_descends_from_its_admissible_starts() {
-        let cl = ClosedLoop { src: SCENARIO, file: "ch3-poly-2-guess.toml", seeds: &[101], threads: 2 };
+        let cl = ClosedLoop::new(SCENARIO, "ch3-poly-2-guess.toml", &[101], 2).unwrap();
         // Robots more than a radian apart only, so the second start is refused.
         let apart = |a: &[f64]| (a[0] - a[1]).abs() > 1.0;
         let (guess, close) = (vec![5.4978, 3.927], vec![5.0, 4.5]);

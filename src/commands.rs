@@ -289,8 +289,7 @@ pub fn team_optimise(path: &Path, opts: &PlacementOptions) -> ExitCode {
             c.peak_force_n
         );
     };
-    let mut own: Vec<f64> = t.contacts.iter().map(|a| a.rem_euclid(std::f64::consts::TAU)).collect();
-    own.sort_by(|a, b| b.total_cmp(a));
+    let own = mechanics::grasp::optimise::normalised(&t.contacts);
     match p.evaluate(&own) {
         Some(c) => describe("scenario's contacts", &c),
         None => println!("scenario's contacts: not admissible (robots closer than 2r + {clearance_m} m)"),
@@ -328,7 +327,10 @@ fn closed_loop_placement(
     };
     let file = path.display().to_string();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let cl = crate::closed_loop::ClosedLoop { src: &src, file: &file, seeds, threads };
+    let cl = match crate::closed_loop::ClosedLoop::new(&src, &file, seeds, threads) {
+        Ok(cl) => cl,
+        Err(e) => return bad_input(e),
+    };
     let t0 = std::time::Instant::now();
     let Some(out) = cl.search(&[own.to_vec(), model.to_vec()], 0.2, 0.025, admissible) else {
         println!("closed loop: neither start is admissible");

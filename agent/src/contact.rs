@@ -20,13 +20,9 @@ pub fn measure(outline: &[P2], bumper_width: f64, me: &Pose2, o: &Pose2) -> Opti
         let (dx, dy) = (q[0] - me.x, q[1] - me.y);
         [c * dx + s * dy, -s * dx + c * dy]
     };
-    // Vertex i in the robot's frame: placed as `geometry::transform` places it, without
-    // building the polygon (this runs every tick).
-    let (so, co) = o.theta.sin_cos();
-    let pt = |i: usize| {
-        let p = outline[i];
-        to_robot([o.x + co * p[0] - so * p[1], o.y + so * p[0] + co * p[1]])
-    };
+    // Vertex i in the robot's frame, without building the placed polygon (every tick).
+    let sc = o.theta.sin_cos();
+    let pt = |i: usize| to_robot(mechanics::geometry::place(outline[i], o.x, o.y, sc));
     // The edge whose outward normal points most nearly back at the robot (−x).
     let n = outline.len();
     if n == 0 {

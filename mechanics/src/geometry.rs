@@ -112,8 +112,14 @@ pub fn polygons_overlap(p: &[P2], q: &[P2]) -> bool {
 
 /// Places a local outline at pose (x, y, θ).
 pub fn transform(poly: &[P2], x: f64, y: f64, theta: f64) -> Vec<P2> {
-    let (s, c) = theta.sin_cos();
-    poly.iter().map(|p| [x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]]).collect()
+    let sc = theta.sin_cos();
+    poly.iter().map(|p| place(*p, x, y, sc)).collect()
+}
+
+/// One point of a body-frame polygon placed at (`x`, `y`) turned by the angle whose
+/// (sin, cos) is `sin_cos` ([`transform`] point by point, for loops that need no polygon).
+pub fn place(p: P2, x: f64, y: f64, (s, c): (f64, f64)) -> P2 {
+    [x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]]
 }
 
 /// Whether the polygon is convex (collinear vertices allowed).

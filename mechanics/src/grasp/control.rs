@@ -61,18 +61,41 @@ impl LimitSurface {
 /// least effort, as R does in (3.16)). Returns each contact's force (object frame) and
 /// the residual ‖F_d − G F_c‖ (what Fig. 3.15 plots).
 pub fn distribute(contacts: &[Contact], mu: f64, desired: Wrench, ridge: f64) -> (Vec<P2>, f64) {
-    let edges: Vec<[P2; 2]> = contacts.iter().map(|c| c.cone_edges(mu)).collect();
-    let cols: Vec<Wrench> = contacts.iter().zip(&edges).flat_map(|(c, e)| [c.wrench(e[0]), c.wrench(e[1])]).collect();
-    let s = nnls::solve(&cols, desired, ridge);
-    let forces = edges
-        .iter()
-        .enumerate()
-        .map(|(i, e)| {
-            let (a, b) = (s.lambda[2 * i], s.lambda[2 * i + 1]);
-            [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]]
-        })
-        .collect();
-    (forces, s.residual)
+    let cones = Cones::new(contacts, mu);
+    let s = nnls::solve(&cones.cols, desired, ridge);
+    (cones.forces(&s.lambda), s.residual)
+}
+
+/// Each contact's friction-cone edges and their wrenches, the columns of G F̂ in (3.22).
+struct Cones {
+    edges: Vec<[P2; 2]>,
+    cols: Vec<Wrench>,
+}
+
+impl Cones {
+    fn new(contacts: &[Contact], mu: f64) -> Self {
+        let edges: Vec<[P2; 2]> = contacts.iter().map(|c| c.cone_edges(mu)).collect();
+        let cols = contacts.iter().zip(&edges).flat_map(|(c, e)| [c.wrench(e[0]), c.wrench(e[1])]).collect();
+        Self { edges, cols }
+    }
+
+    /// Each contact's force (object frame) for the edge multipliers Λ.
+    fn forces(&self, lambda: &[f64]) -> Vec<P2> {
+        self.edges
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let (a, b) = (lambda[2 * i], lambda[2 * i + 1]);
+                [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]]
+            })
+            .collect()
+    }
+
+    /// ‖F_d − G F̂ Λ‖.
+    fn residual(&self, lambda: &[f64], desired: Wrench) -> f64 {
+        let given: Wrench = std::array::from_fn(|r| self.cols.iter().zip(lambda).map(|(c, l)| c[r] * l).sum::<f64>());
+        (0..3).map(|r| (desired[r] - given[r]).powi(2)).sum::<f64>().sqrt()
+    }
 }
 
 /// (3.22)–(3.24) with each contact's force held within `max_force` (N): min ½‖F_d −
@@ -94,12 +117,14 @@ pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: 
     // The unbounded solution, when it is within the bound, is the bounded one too (the
     // same objective on a smaller set that still holds it): the cone program only runs
     // when a robot is asked for more than its grip.
-    let free = distribute(contacts, mu, desired, ridge);
-    if !max_force.is_finite() || free.0.iter().all(|f| f[0].hypot(f[1]) <= max_force) {
-        return free;
+    let cones = Cones::new(contacts, mu);
+    let free = nnls::solve(&cones.cols, desired, ridge);
+    let free_forces = cones.forces(&free.lambda);
+    let norm = |f: &P2| f[0].hypot(f[1]);
+    if !max_force.is_finite() || free_forces.iter().all(|f| norm(f) <= max_force) {
+        return (free_forces, free.residual);
     }
-    let edges: Vec<[P2; 2]> = contacts.iter().map(|c| c.cone_edges(mu)).collect();
-    let cols: Vec<Wrench> = contacts.iter().zip(&edges).flat_map(|(c, e)| [c.wrench(e[0]), c.wrench(e[1])]).collect();
+    let (edges, cols) = (&cones.edges, &cones.cols);
     let k = cols.len();
     // P = AᵀA + εI (upper triangle), q = −Aᵀ F_d.
     let p_rows: Vec<Vec<f64>> = (0..k)
@@ -136,12 +161,12 @@ pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: 
             b.push(0.0);
         }
     }
-    let mut cones = vec![NonnegativeConeT(k)];
-    cones.extend(contacts.iter().map(|_| SecondOrderConeT(3)));
+    let mut kinds = vec![NonnegativeConeT(k)];
+    kinds.extend(contacts.iter().map(|_| SecondOrderConeT(3)));
     let settings = DefaultSettingsBuilder::default().verbose(false).build().expect("valid clarabel settings");
     let p_mat = CscMatrix::from(p_rows.iter().map(|r| r.iter()));
     let a_mat = CscMatrix::from(a_rows.iter().map(|r| r.iter()));
-    let solved = match DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings) {
+    let solved = match DefaultSolver::new(&p_mat, &q, &a_mat, &b, &kinds, settings) {
         Ok(mut solver) => {
             solver.solve();
             matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
@@ -149,36 +174,13 @@ pub fn distribute_within(contacts: &[Contact], mu: f64, desired: Wrench, ridge: 
         }
         Err(_) => None,
     };
-    let Some(lambda) = solved else {
-        // Should the solver fail: the unbounded forces, each cut to the grip (inside its
-        // cone and the bound, what the plant would give of them).
-        let forces: Vec<P2> = free
-            .0
-            .iter()
-            .map(|f| {
-                let k = (max_force / f[0].hypot(f[1])).min(1.0);
-                [k * f[0], k * f[1]]
-            })
-            .collect();
-        let mut given = [0.0; 3];
-        for (c, f) in contacts.iter().zip(&forces) {
-            let w = c.wrench(*f);
-            (0..3).for_each(|r| given[r] += w[r]);
-        }
-        let residual = (0..3).map(|r| (desired[r] - given[r]).powi(2)).sum::<f64>().sqrt();
-        return (forces, residual);
-    };
-    let forces: Vec<P2> = edges
-        .iter()
-        .enumerate()
-        .map(|(i, e)| {
-            let (a, b) = (lambda[2 * i], lambda[2 * i + 1]);
-            [a * e[0][0] + b * e[1][0], a * e[0][1] + b * e[1][1]]
-        })
-        .collect();
-    let given: Wrench = std::array::from_fn(|r| (0..k).map(|j| cols[j][r] * lambda[j]).sum::<f64>());
-    let residual = (0..3).map(|r| (desired[r] - given[r]).powi(2)).sum::<f64>().sqrt();
-    (forces, residual)
+    // Should the solver fail: the unbounded forces, each cut to the grip (inside its cone
+    // and the bound, what the plant would give of them).
+    let lambda = solved.unwrap_or_else(|| {
+        let cut: Vec<f64> = free_forces.iter().map(|f| (max_force / norm(f)).min(1.0)).collect();
+        free.lambda.iter().enumerate().map(|(j, l)| l * cut[j / 2]).collect()
+    });
+    (cones.forces(&lambda), cones.residual(&lambda, desired))
 }
 
 /// Robot i's velocity command, (3.25) as the text means it: u = K_P (p* − p) + K_V

@@ -95,6 +95,14 @@ pub fn grid_size(steps: usize, robots: usize) -> f64 {
     (0..robots.min(steps)).map(|i| (steps - i) as f64 / (i + 1) as f64).product()
 }
 
+/// Θ as the searches keep it: each angle in [0, 2π), decreasing (a robot that crosses
+/// θ = 0 becomes the first: the labels are arbitrary).
+pub fn normalised(angles: &[f64]) -> Vec<f64> {
+    let mut a: Vec<f64> = angles.iter().map(|x| x.rem_euclid(TAU)).collect();
+    a.sort_by(|x, y| y.total_cmp(x));
+    a
+}
+
 /// The search's outcome.
 #[derive(Debug, Clone)]
 pub struct Optimum {
@@ -218,10 +226,8 @@ impl Placement<'_> {
             for i in 0..best.angles.len() {
                 for d in [step, -step] {
                     let mut a = best.angles.clone();
-                    // Across 0 the robot becomes the first: the labels are arbitrary.
-                    a[i] = (a[i] + d).rem_euclid(TAU);
-                    a.sort_by(|x, y| y.total_cmp(x));
-                    if let Some(c) = self.evaluate(&a) {
+                    a[i] += d;
+                    if let Some(c) = self.evaluate(&normalised(&a)) {
                         if c.cost < best.cost {
                             best = c;
                             moved = true;
