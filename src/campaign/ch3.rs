@@ -39,6 +39,31 @@ fn runs(rows: &[Row]) -> Vec<Team> {
         .collect()
 }
 
+/// The figure of δ by the test's verdict (§3.1.5, beside the rank-sum test): one box
+/// per verdict over all its runs, the successful ones as dots and the failed ones as red
+/// crosses. `None` when the campaign has no judged team runs.
+pub fn delta_plot(path: &std::path::Path, rows: &[Row]) -> Option<Result<(), String>> {
+    let t = runs(rows);
+    if t.is_empty() {
+        return None;
+    }
+    let group = |compatible: bool, label: &str| {
+        let of = |success: bool| -> Vec<f64> {
+            t.iter().filter(|r| r.compatible == compatible && r.success == success).map(|r| r.delta).collect()
+        };
+        let boxed: Vec<f64> = t.iter().filter(|r| r.compatible == compatible).map(|r| r.delta).collect();
+        super::plot::BoxGroup {
+            label: format!("{label} (n = {})", boxed.len()),
+            boxed,
+            dots: of(true),
+            crosses: of(false),
+        }
+    };
+    let groups = [group(false, "test fail"), group(true, "test pass")];
+    let caption = "δ (3.2) by the compatibility test's verdict (dots: kept contact; crosses: lost it)";
+    Some(super::plot::boxes(path, caption, "δ", &groups).map_err(|e| format!("δ plot: {e}")))
+}
+
 /// ch3-tables.md, when the campaign has team runs.
 pub fn tables(rows: &[Row]) -> Option<String> {
     let t = runs(rows);
@@ -128,4 +153,32 @@ pub fn tables(rows: &[Row]) -> Option<String> {
         "\nThesis (n = 38 by its p-values): I_D r = -0.1697, I_E -0.1321, I_G -0.0604, MHD -0.3717 (p = 0.022)."
     );
     Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(compatible: Option<bool>, success: bool, delta: f64) -> Row {
+        let metrics = protocol::Metrics {
+            compatible: compatible.map(u8::from),
+            team_delta: Some(delta),
+            team_energy_n: Some(1.0),
+            ..Default::default()
+        };
+        crate::campaign::test_row("t", 3, success, 10.0, metrics)
+    }
+
+    #[test]
+    fn delta_is_drawn_by_the_verdict_with_each_outcome_marked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.svg");
+        assert!(delta_plot(&path, &[row(None, true, 0.1)]).is_none(), "no judged team run, no figure");
+        let rows = [row(Some(true), true, 0.2), row(Some(true), false, 0.9), row(Some(false), false, 1.5)];
+        delta_plot(&path, &rows).unwrap().unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.contains("test fail (n = 1)") && svg.contains("test pass (n = 2)"), "{svg}");
+        // One successful run: one dot; the two failed runs are crosses.
+        assert_eq!(svg.matches("<circle").count(), 1);
+    }
 }

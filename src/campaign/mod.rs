@@ -171,6 +171,9 @@ fn write_outputs(out: &Path, name: &str, file: &Path, rows: &[Row]) -> Result<()
     csv::results(&out.join("results.csv"), rows)?;
     csv::timing(&out.join("timing.csv"), rows)?;
     box_plot(&out.join("times.svg"), name, rows).map_err(|e| format!("box plot: {e}"))?;
+    if let Some(drawn) = ch3::delta_plot(&out.join("ch3-delta.svg"), rows) {
+        drawn?;
+    }
     let tables = [
         ("table-2-1.md", table_2_1(rows)),
         ("by-size.md", size_table(rows)),
@@ -183,6 +186,36 @@ fn write_outputs(out: &Path, name: &str, file: &Path, rows: &[Row]) -> Result<()
         }
     }
     report::write(out, name, Some(file), rows)
+}
+
+/// A finished run of `scenario` (seed 1) with these figures, for the tables' tests.
+#[cfg(test)]
+pub(crate) fn test_row(
+    scenario: &str,
+    robots: usize,
+    success: bool,
+    sim_time_s: f64,
+    metrics: protocol::Metrics,
+) -> Row {
+    let summary = protocol::RunSummary {
+        interrupted: false,
+        scenario: scenario.into(),
+        seed: 1,
+        success,
+        reason: String::new(),
+        sim_time_s,
+        wall_time_s: 1.0,
+        ticks: 1,
+        robots: robots as u32,
+        processes: 1,
+        targets: Vec::new(),
+        metrics,
+        run: String::new(),
+        agent_events: Vec::new(),
+        rejected_by_reason: Default::default(),
+    };
+    let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None, aborted: false });
+    Row { scenario: scenario.into(), robots, seed: 1, outcome }
 }
 
 pub(crate) fn metric(o: &RunOutcome, k: &str) -> Option<f64> {

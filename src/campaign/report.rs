@@ -27,6 +27,9 @@ pub fn markdown(name: &str, campaign_file: Option<&Path>, rows: &[Row]) -> Strin
 [timing.csv](timing.csv) (wall-clock figures).\n\n";
     m += "## Tables\n\n";
     m += &tables::table(rows);
+    if rows.iter().any(|r| r.outcome.as_ref().is_ok_and(|o| super::metric(o, "compatible").is_some())) {
+        m += "\n![δ by the compatibility test's verdict](ch3-delta.svg)\n";
+    }
     m += "\n## Time to every target\n\n![box plot of the time to every target by scenario](times.svg)\n\n";
     m += "## Runs\n\n| run | result | simulated [s] | wall [s] | outputs |\n|---|---|---|---|---|\n";
     for r in rows {

@@ -212,30 +212,11 @@ pub fn size_table(rows: &[Row]) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::PathBuf;
 
     fn row(robots: usize, time: Option<f64>) -> Row {
         // As in the runs: a failed swarm run has no total time.
         let metrics = protocol::Metrics { total_time_s: time, ..Default::default() };
-        let summary = protocol::RunSummary {
-            interrupted: false,
-            scenario: format!("s-{robots}"),
-            seed: 1,
-            success: time.is_some(),
-            reason: String::new(),
-            sim_time_s: time.unwrap_or(600.0),
-            wall_time_s: 1.0,
-            ticks: 1,
-            robots: robots as u32,
-            processes: 1,
-            targets: Vec::new(),
-            metrics,
-            run: String::new(),
-            agent_events: Vec::new(),
-            rejected_by_reason: Default::default(),
-        };
-        let outcome = Ok(RunOutcome { summary, out_dir: PathBuf::new(), stats: None, aborted: false });
-        Row { scenario: format!("s-{robots}"), robots, seed: 1, outcome }
+        crate::campaign::test_row(&format!("s-{robots}"), robots, time.is_some(), time.unwrap_or(600.0), metrics)
     }
 
     #[test]
