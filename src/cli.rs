@@ -50,6 +50,60 @@ pub struct Bus {
     pub realtime: bool,
 }
 
+/// How much a virtual lab is like a real one (`--virtual-lab` only): the motion
+/// capture's rate and flaws, the robots' WiFi, their batteries.
+#[derive(Args, Clone, Debug)]
+pub struct VirtualLabArgs {
+    /// Virtual lab: NatNet frames per second (Motive streams 120 by default; 240 and 360
+    /// are common).
+    #[arg(long, value_name = "HZ", default_value_t = 120.0)]
+    pub mocap_hz: f64,
+    /// Virtual lab: Gaussian jitter of every streamed position, m.
+    #[arg(long, value_name = "M", default_value_t = 0.0002)]
+    pub mocap_noise_m: f64,
+    /// Virtual lab: Gaussian jitter of every streamed heading, rad.
+    #[arg(long, value_name = "RAD", default_value_t = 0.001)]
+    pub mocap_noise_rad: f64,
+    /// Virtual lab: probability that a NatNet frame is dropped.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub mocap_drop: f64,
+    /// Virtual lab: each robot packet's WiFi latency, ms.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub wifi_latency_ms: f64,
+    /// Virtual lab: the latency's jitter (standard deviation), ms.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub wifi_jitter_ms: f64,
+    /// Virtual lab: probability that a robot packet is lost on the air (TCP resends it
+    /// after 200 ms; the packets behind it wait).
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub wifi_loss: f64,
+    /// Virtual lab: robot ROBOT's battery reads VOLTS (default 4.1 V); repeat per robot.
+    #[arg(long, value_name = "ROBOT=VOLTS", value_parser = parse_battery)]
+    pub battery: Vec<(u32, f64)>,
+}
+
+fn parse_battery(s: &str) -> Result<(u32, f64), String> {
+    let (r, v) = s.split_once('=').ok_or_else(|| format!("expected ROBOT=VOLTS, got {s:?}"))?;
+    let r = r.trim().parse::<u32>().map_err(|e| format!("robot {r:?}: {e}"))?;
+    let v = v.trim().parse::<f64>().map_err(|e| format!("volts {v:?}: {e}"))?;
+    Ok((r, v))
+}
+
+impl VirtualLabArgs {
+    pub fn realism(&self) -> simulator::virtual_lab::Realism {
+        simulator::virtual_lab::Realism {
+            mocap_hz: self.mocap_hz,
+            mocap_noise_m: self.mocap_noise_m,
+            mocap_noise_rad: self.mocap_noise_rad,
+            mocap_drop: self.mocap_drop,
+            wifi_latency_ms: self.wifi_latency_ms,
+            wifi_jitter_ms: self.wifi_jitter_ms,
+            wifi_loss: self.wifi_loss,
+            battery_v: self.battery.clone(),
+        }
+    }
+}
+
 /// The scenario a simulator, bridge or coordinator runs.
 #[derive(Args, Clone)]
 pub struct ScenarioArgs {
@@ -114,6 +168,8 @@ pub enum Cmd {
         /// latency report land in the output folder).
         #[arg(long)]
         virtual_lab: bool,
+        #[command(flatten)]
+        realism: VirtualLabArgs,
         /// Serve a live Foxglove view of the run on host:port (e.g. 127.0.0.1:8765):
         /// the 3D scene and every message, on topics without the run's name.
         #[arg(long, value_name = "HOST:PORT")]
@@ -179,14 +235,21 @@ pub enum Cmd {
         #[arg(long)]
         virtual_lab: bool,
         /// The lab file (default with --virtual-lab: everything on 127.0.0.1, NatNet on
-        /// port 11000, robot i on port 11001 + i).
+        /// --natnet-port, robot i on port 11001 + i).
         #[arg(long, requires = "virtual_lab", value_name = "FILE")]
         lab: Option<PathBuf>,
+        /// Virtual lab: the NatNet command port (Motive's 1510 by default; with --lab, in
+        /// place of the lab file's port).
+        #[arg(long, requires = "virtual_lab", value_name = "PORT")]
+        natnet_port: Option<u16>,
+        #[command(flatten)]
+        realism: VirtualLabArgs,
         /// Virtual lab: write what it measured (frames, commands, the NatNet frame →
         /// wheel command latency) to this JSON file.
         #[arg(long, requires = "virtual_lab", value_name = "FILE")]
         report: Option<PathBuf>,
-        /// Virtual lab: stop after this many seconds (default: when its clients leave).
+        /// Virtual lab: stop after this many seconds, whoever comes and goes (default:
+        /// 2 s after its last client leaves).
         #[arg(long, requires = "virtual_lab", value_name = "SECONDS")]
         for_s: Option<f64>,
         /// Run name (`pushswarm/<run>/...`); needed unless --virtual-lab.

@@ -4,25 +4,38 @@
 //! negative result (no plan, a replay that differs), 2 bad input, 3 another error.
 
 use crate::exit::bad_input;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 /// `pushswarm simulator --virtual-lab`: serves the lab (a lab file's addresses, or
-/// the default loopback lab) until its clients leave, Ctrl-C or `for_s`.
+/// the default loopback lab) until its clients leave, Ctrl-C or `--for-s`.
 pub async fn virtual_lab(
     sc: protocol::Scenario,
     lab: Option<&Path>,
-    report: Option<PathBuf>,
-    for_s: Option<f64>,
+    natnet_port: Option<u16>,
+    opts: crate::roles::virtual_lab_node::Options,
 ) -> ExitCode {
-    let lab = match lab {
+    use crate::roles::virtual_lab_node::{DEFAULT_NATNET_PORT, DEFAULT_ROBOT_PORT};
+    let mut lab = match lab {
         Some(p) => match bridge::Lab::load(p) {
             Ok(l) => l,
             Err(e) => return bad_input(e),
         },
-        None => bridge::Lab::loopback(&sc, crate::roles::virtual_lab_node::DEFAULT_BASE_PORT),
+        None => {
+            let mut l = bridge::Lab::loopback(&sc, DEFAULT_NATNET_PORT);
+            for r in &mut l.robots {
+                let port = DEFAULT_ROBOT_PORT + r.id as u16;
+                r.link = bridge::lab::Link::Wifi(std::net::SocketAddr::from(([127, 0, 0, 1], port)));
+            }
+            l
+        }
     };
-    let opts = crate::roles::virtual_lab_node::Options { report, for_s };
+    if let Some(p) = natnet_port {
+        lab.mocap.server.set_port(p);
+    }
+    if let Err(e) = opts.realism.check() {
+        return bad_input(format!("virtual lab: {e}"));
+    }
     match crate::roles::virtual_lab_node::run(sc, lab, opts).await {
         Ok(r) => {
             println!(

@@ -141,6 +141,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             fail_fast,
             lab,
             virtual_lab,
+            realism,
             foxglove,
         } => run_scenario(RunOptions {
             scenario,
@@ -157,6 +158,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             fail_fast,
             lab,
             virtual_lab,
+            realism: realism.realism(),
             foxglove,
         }),
         Cmd::Demo { out, in_process } => {
@@ -189,11 +191,13 @@ fn dispatch(cmd: Cmd) -> ExitCode {
                 }
             })
         }
-        Cmd::Simulator { scenario, virtual_lab: true, lab, report, for_s, .. } => {
+        Cmd::Simulator { scenario, virtual_lab: true, lab, natnet_port, realism, report, for_s, .. } => {
             match load(&scenario.scenario, scenario.seed) {
                 Ok(sc) => {
                     tracing::info!("virtual lab: starting (pid {})", std::process::id());
-                    let code = runtime().block_on(commands::virtual_lab(sc, lab.as_deref(), report, for_s));
+                    let opts =
+                        pushswarm::roles::virtual_lab_node::Options { report, for_s, realism: realism.realism() };
+                    let code = runtime().block_on(commands::virtual_lab(sc, lab.as_deref(), natnet_port, opts));
                     tracing::info!("virtual lab: ended");
                     code
                 }

@@ -182,7 +182,21 @@ pub struct Sensors {
     pub button: u8,
 }
 
+/// Battery ADC counts per volt: raw / 819.2 = V (the e-puck2 ROS driver's
+/// raw / (4096 · (330/550) / 3.0)).
+pub const BATTERY_COUNTS_PER_V: f64 = 819.2;
+
 impl Sensors {
+    /// The battery's voltage, V.
+    pub fn battery_v(&self) -> f64 {
+        f64::from(self.battery_raw) / BATTERY_COUNTS_PER_V
+    }
+
+    /// The raw reading of `volts`.
+    pub fn battery_raw_of(volts: f64) -> u16 {
+        (volts * BATTERY_COUNTS_PER_V).round().clamp(0.0, f64::from(u16::MAX)) as u16
+    }
+
     pub fn encode(&self) -> [u8; SENSORS_LEN] {
         let mut b = [0u8; SENSORS_LEN];
         let mut w = Writer { b: &mut b, at: 0 };

@@ -28,6 +28,11 @@
 //! id = 0
 //! body = 10
 //! ```
+//!
+//! Optional: `battery_low_v = 3.5` (top level: a robot whose battery reads below it for
+//! a second is stopped for the rest of the run) and, under `[mocap]`,
+//! `transform = { offset_m = [x, y], rotation_rad = a }`: Motive's floor frame to the
+//! arena's, arena = R(a) · motive + offset (after the up-axis mapping), headings + a.
 
 use serde::Deserialize;
 use std::net::{IpAddr, SocketAddr};
@@ -74,6 +79,39 @@ pub enum Link {
     Serial { device: String, baud: u32 },
 }
 
+/// Motive's floor frame to the arena's: a point p of Motive's floor (after the up-axis
+/// mapping) is R(rotation_rad) · p + offset_m in the arena, a heading θ is θ + rotation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Transform2 {
+    pub offset_m: [f64; 2],
+    pub rotation_rad: f64,
+}
+
+impl Transform2 {
+    pub fn is_identity(&self) -> bool {
+        self.offset_m == [0.0, 0.0] && self.rotation_rad == 0.0
+    }
+    /// Motive's floor → the arena.
+    pub fn apply(&self, p: protocol::Pose2) -> protocol::Pose2 {
+        let (s, c) = self.rotation_rad.sin_cos();
+        protocol::Pose2::new(
+            c * p.x - s * p.y + self.offset_m[0],
+            s * p.x + c * p.y + self.offset_m[1],
+            wrap(p.theta + self.rotation_rad),
+        )
+    }
+    /// The arena → Motive's floor (what a virtual lab streams).
+    pub fn invert(&self, p: protocol::Pose2) -> protocol::Pose2 {
+        let (s, c) = self.rotation_rad.sin_cos();
+        let (x, y) = (p.x - self.offset_m[0], p.y - self.offset_m[1]);
+        protocol::Pose2::new(c * x + s * y, -s * x + c * y, wrap(p.theta - self.rotation_rad))
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct MocapSpec {
     /// Motive's command socket (NatNet CONNECT, keep-alives, model requests).
@@ -87,6 +125,8 @@ pub struct MocapSpec {
     pub silence_s: f64,
     /// A robot stops when its rigid body has been untracked (or absent) this long, s.
     pub lost_body_s: f64,
+    /// Motive's floor frame to the arena's.
+    pub transform: Transform2,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -109,7 +149,16 @@ pub struct Lab {
     pub mocap: MocapSpec,
     pub robots: Vec<RobotLink>,
     pub objects: Vec<ObjectBody>,
+    /// A robot whose battery reads below this for [`BATTERY_LOW_FOR_S`] stops, V.
+    pub battery_low_v: f64,
 }
+
+/// Default low-battery threshold, V: the e-puck2's LiPo cell is near empty at 3.5 V
+/// (4.2 V full); the firmware cuts out lower down.
+pub const BATTERY_LOW_V: f64 = 3.5;
+/// How long a battery must read low before its robot stops, s (the voltage sags
+/// while the motors draw current).
+pub const BATTERY_LOW_FOR_S: f64 = 1.0;
 
 /// A lab file that cannot be used: the file, the line when known, the field and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -124,6 +173,7 @@ pub struct LabError {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawLab {
+    battery_low_v: Option<toml::Spanned<f64>>,
     mocap: RawMocap,
     #[serde(default)]
     robots: Vec<toml::Spanned<RawRobot>>,
@@ -141,6 +191,16 @@ struct RawMocap {
     up_axis: UpAxis,
     silence_s: Option<toml::Spanned<f64>>,
     lost_body_s: Option<toml::Spanned<f64>>,
+    transform: Option<toml::Spanned<RawTransform>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTransform {
+    #[serde(default)]
+    offset_m: [f64; 2],
+    #[serde(default)]
+    rotation_rad: f64,
 }
 
 #[derive(Deserialize)]
@@ -231,7 +291,25 @@ impl Lab {
             up_axis: m.up_axis,
             silence_s: bounded(&m.silence_s, "mocap.silence_s", 0.25, 0.01, MAX_WAIT_S)?,
             lost_body_s: bounded(&m.lost_body_s, "mocap.lost_body_s", 0.25, 0.0, MAX_WAIT_S)?,
+            transform: match &m.transform {
+                None => Transform2::default(),
+                Some(t) => {
+                    let r = t.get_ref();
+                    if !r.offset_m.iter().all(|v| v.is_finite() && v.abs() <= 100.0) {
+                        return Err(err(Some(t.span().start), "mocap.transform.offset_m", "each within ±100 m".into()));
+                    }
+                    if !(r.rotation_rad.is_finite() && r.rotation_rad.abs() <= std::f64::consts::TAU) {
+                        return Err(err(
+                            Some(t.span().start),
+                            "mocap.transform.rotation_rad",
+                            format!("{} is outside [-2π, 2π]", r.rotation_rad),
+                        ));
+                    }
+                    Transform2 { offset_m: r.offset_m, rotation_rad: r.rotation_rad }
+                }
+            },
         };
+        let battery_low_v = bounded(&raw.battery_low_v, "battery_low_v", BATTERY_LOW_V, 0.0, 4.2)?;
         let mut robots = Vec::new();
         for (i, r) in raw.robots.iter().enumerate() {
             let at = Some(r.span().start);
@@ -277,7 +355,7 @@ impl Lab {
         if let Some(w) = bodies.windows(2).find(|w| w[0].0 == w[1].0) {
             return Err(err(Some(w[1].1), "body", format!("rigid body {} is mapped twice", w[1].0)));
         }
-        Ok(Lab { mocap, robots, objects })
+        Ok(Lab { mocap, robots, objects, battery_low_v })
     }
 
     /// Checks the lab against the scenario it runs: every robot and object mapped, once.
@@ -314,6 +392,7 @@ impl Lab {
                 up_axis: UpAxis::Y,
                 silence_s: 0.25,
                 lost_body_s: 0.25,
+                transform: Transform2::default(),
             },
             robots: scenario
                 .robots
@@ -326,13 +405,15 @@ impl Lab {
                 })
                 .collect(),
             objects: (0..scenario.objects.len() as u32).map(|j| ObjectBody { id: j, body: 101 + j as i32 }).collect(),
+            battery_low_v: BATTERY_LOW_V,
         }
     }
 
     /// The lab as a file [`Lab::parse`] reads back.
     pub fn to_toml(&self) -> String {
         let m = &self.mocap;
-        let mut s = format!(
+        let mut s = format!("battery_low_v = {:?}\n\n", self.battery_low_v);
+        s += &format!(
             "[mocap]\nserver = \"{}\"\nlocal = \"{}\"\nup_axis = \"{}\"\nsilence_s = {:?}\nlost_body_s = {:?}\n",
             m.server,
             m.local,
@@ -345,6 +426,13 @@ impl Lab {
         );
         if let Some(g) = m.multicast {
             s += &format!("multicast = \"{g}\"\n");
+        }
+        if !m.transform.is_identity() {
+            let t = m.transform;
+            s += &format!(
+                "transform = {{ offset_m = [{:?}, {:?}], rotation_rad = {:?} }}\n",
+                t.offset_m[0], t.offset_m[1], t.rotation_rad
+            );
         }
         for r in &self.robots {
             let model = match r.model {
@@ -404,6 +492,29 @@ body = 10
         assert_eq!(lab.robots[1].link, Link::Serial { device: "/dev/rfcomm1".into(), baud: 115_200 });
         assert_eq!(lab.robots[1].model.max_steps_per_s(), 1000);
         assert_eq!(Lab::parse("again", &lab.to_toml()).unwrap(), lab);
+        assert_eq!(lab.battery_low_v, BATTERY_LOW_V);
+        let moved = LAB
+            .replace("up_axis = \"z\"", "up_axis = \"z\"\ntransform = { offset_m = [0.5, -0.25], rotation_rad = 0.3 }");
+        let moved = Lab::parse("lab.toml", &format!("battery_low_v = 3.6\n{moved}")).unwrap();
+        assert_eq!(moved.mocap.transform, Transform2 { offset_m: [0.5, -0.25], rotation_rad: 0.3 });
+        assert_eq!(moved.battery_low_v, 3.6);
+        assert_eq!(Lab::parse("again", &moved.to_toml()).unwrap(), moved);
+    }
+
+    #[test]
+    fn the_transform_takes_motives_floor_to_the_arena_and_back() {
+        let t = Transform2 { offset_m: [1.0, -2.0], rotation_rad: std::f64::consts::FRAC_PI_2 };
+        // Motive's (1, 0) facing +x is, turned a quarter and shifted, the arena's (1, -1)
+        // facing +y.
+        let a = t.apply(protocol::Pose2::new(1.0, 0.0, 0.0));
+        assert!((a.x - 1.0).abs() < 1e-12 && (a.y + 1.0).abs() < 1e-12, "{a:?}");
+        assert!((a.theta - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        for p in [protocol::Pose2::new(0.3, -0.7, 3.0), protocol::Pose2::new(-1.2, 0.4, -2.9)] {
+            let back = t.apply(t.invert(p));
+            assert!(
+                (back.x - p.x).abs() < 1e-12 && (back.y - p.y).abs() < 1e-12 && (back.theta - p.theta).abs() < 1e-12
+            );
+        }
     }
 
     #[test]
@@ -419,6 +530,10 @@ body = 10
         let slow = LAB.replace("up_axis = \"z\"", "up_axis = \"z\"\nsilence_s = 1e9");
         let e = Lab::parse("lab.toml", &slow).unwrap_err();
         assert_eq!((e.field.as_str(), e.line), ("mocap.silence_s", Some(6)), "{e}");
+        let far = LAB.replace("up_axis = \"z\"", "up_axis = \"z\"\ntransform = { offset_m = [1e9, 0.0] }");
+        assert_eq!(Lab::parse("lab.toml", &far).unwrap_err().field, "mocap.transform.offset_m");
+        let flat = format!("battery_low_v = 9.0\n{LAB}");
+        assert_eq!(Lab::parse("lab.toml", &flat).unwrap_err().field, "battery_low_v");
         let unknown = LAB.replace("body = 10", "body = 10\nmass = 3");
         assert!(Lab::parse("lab.toml", &unknown).unwrap_err().to_string().contains("mass"));
     }

@@ -1,17 +1,22 @@
 //! The bridge role's logic (DESIGN.md §1, §5, §6), free of any transport and clock: in a
-//! real lab it stands where the simulator stands. Motion-capture frames in, world frames
-//! out (robots and objects mapped from rigid-body ids by the lab file, velocities by
-//! differences, each robot's beacon and phase relayed as the simulator relays them);
-//! agents' wheel commands in, wheel speeds for the robots out, in steps/s clamped to
-//! each model's limit.
+//! real lab it stands where the simulator stands. Motion-capture frames in (at whatever
+//! rate Motive streams, 120–360 Hz as a rule): the newest pose of each body is kept
+//! (robots and objects mapped from rigid-body ids by the lab file, Motive's floor taken
+//! to the arena by the lab's transform), with its velocity over the last tick. World
+//! frames out at the scenario's tick (`time.tick_s`, [`Bridge::next_frame_at`] says
+//! when), each robot's beacon and phase relayed as the simulator relays them. Agents'
+//! wheel commands in, wheel speeds for the robots out, in steps/s clamped to each
+//! model's limit.
 //!
 //! Real time only. Safety: a robot gets zero wheel speeds ([`Stop`]) when it has had
 //! no command yet, when its commands stop for `time.watchdog_s` (the shared
 //! [`protocol::Watchdog`]), when its rigid body is untracked or absent for
 //! `mocap.lost_body_s`, when the whole motion capture is silent for `mocap.silence_s`,
-//! and once the bridge is shutting down (Ctrl-C, exit, the run's end, the coordinator
-//! lost). Commands and the coordinator's messages are decoded and checked as the
-//! simulator checks them; what does not fit is rejected and counted.
+//! when its battery has read below the lab's `battery_low_v` for
+//! [`crate::lab::BATTERY_LOW_FOR_S`] (for the rest of the run), every robot at once
+//! when the coordinator goes before its summary, and once the bridge is shutting down
+//! (Ctrl-C, exit, the run's end). Commands and the coordinator's messages are decoded
+//! and checked as the simulator checks them; what does not fit is rejected and counted.
 
 use crate::lab::{Lab, Model};
 use crate::natnet;
@@ -31,6 +36,10 @@ pub enum Stop {
     BodyLost,
     /// No motion-capture frame for `mocap.silence_s`.
     MocapSilent,
+    /// Its battery read low (latched for the run).
+    BatteryLow,
+    /// The coordinator went before its summary.
+    CoordinatorLost,
     /// The bridge is shutting down.
     Shutdown,
 }
@@ -41,6 +50,8 @@ impl Stop {
             Stop::Watchdog => "watchdog",
             Stop::BodyLost => "body_lost",
             Stop::MocapSilent => "mocap_silent",
+            Stop::BatteryLow => "battery_low",
+            Stop::CoordinatorLost => "coordinator_lost",
             Stop::Shutdown => "shutdown",
         }
     }
@@ -57,12 +68,58 @@ pub struct Wheels {
     pub mocap_frame: Option<i32>,
 }
 
-/// Where a tracked body was last seen.
-#[derive(Debug, Clone, Copy)]
+/// Where a tracked body was last seen, and its velocity.
+///
+/// The velocity is the pose's difference over the last tick of motion-capture time
+/// (`time.tick_s`): from the newest pose back to the newest sample at least a tick
+/// older. That is the mean of the frame-to-frame velocities over the tick, so the
+/// stream's noise, divided by 1/240 s at 240 Hz, is averaged out; at 20 Hz (one
+/// sample a tick) it is the plain difference of the two newest poses.
+#[derive(Debug, Clone)]
 struct Seen {
     pose: Pose2,
     mocap_time_s: f64,
     twist: Twist2,
+    /// (Motive time, pose) over the last tick, oldest first.
+    history: VecDeque<(f64, Pose2)>,
+}
+
+/// Samples kept per body for its velocity: a tick at 360 Hz and more.
+const HISTORY: usize = 64;
+
+impl Seen {
+    fn new(pose: Pose2, t: f64) -> Self {
+        let mut history = VecDeque::with_capacity(HISTORY);
+        history.push_back((t, pose));
+        Self { pose, mocap_time_s: t, twist: Twist2::default(), history }
+    }
+
+    fn update(&mut self, pose: Pose2, t: f64, window_s: f64) {
+        if t <= self.mocap_time_s {
+            // A repeated or older Motive timestamp: the pose, not a velocity.
+            self.pose = pose;
+            return;
+        }
+        if t - self.mocap_time_s > 4.0 * window_s {
+            // Back after a gap: no velocity from poses that old.
+            *self = Self::new(pose, t);
+            return;
+        }
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back((t, pose));
+        while self.history.len() > 2 && self.history[1].0 <= t - window_s {
+            self.history.pop_front();
+        }
+        let (t0, p0) = self.history[0];
+        let dt = t - t0;
+        let dth =
+            (pose.theta - p0.theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        self.twist = Twist2 { vx: (pose.x - p0.x) / dt, vy: (pose.y - p0.y) / dt, omega: dth / dt };
+        self.pose = pose;
+        self.mocap_time_s = t;
+    }
 }
 
 pub struct Bridge {
@@ -72,6 +129,18 @@ pub struct Bridge {
     limit: Vec<i16>,
     steps_per_rev: u32,
     object_body: Vec<i32>,
+    transform: crate::lab::Transform2,
+    tick_s: f64,
+    battery_low_v: f64,
+    /// Each robot's newest battery reading (V) and since when it has read low.
+    battery: Vec<Option<f64>>,
+    battery_low_since: Vec<Option<f64>>,
+    battery_low: Vec<bool>,
+    /// The newest motion-capture frame number (for the latency stamps).
+    last_mocap_number: Option<i32>,
+    /// Every rigid-body id the stream has carried (what a wrong id in the lab file is
+    /// told against).
+    stream_ids: BTreeSet<i32>,
     silence_s: f64,
     lost_body_s: f64,
     watchdog: Watchdog,
@@ -128,6 +197,14 @@ impl Bridge {
             limit,
             steps_per_rev: scenario.robot_model.steps_per_rev,
             object_body,
+            transform: lab.mocap.transform,
+            tick_s: scenario.time.tick_s,
+            battery_low_v: lab.battery_low_v,
+            battery: vec![None; n],
+            battery_low_since: vec![None; n],
+            battery_low: vec![false; n],
+            last_mocap_number: None,
+            stream_ids: BTreeSet::new(),
             silence_s: lab.mocap.silence_s,
             lost_body_s: lab.mocap.lost_body_s,
             watchdog: Watchdog::new(n, scenario.time.watchdog_s),
@@ -161,28 +238,27 @@ impl Bridge {
         self.bad_mocap += 1;
     }
 
-    /// A motion-capture frame at wall time `now`. Returns the world frame to publish:
-    /// once the run has started and every robot and object has been seen tracked at
-    /// least once (a body lost later keeps its last pose, still, and its robot stops).
-    pub fn on_mocap(&mut self, f: &natnet::Frame, now: f64) -> Option<WorldFrame> {
+    /// A motion-capture frame at wall time `now`: the newest pose of every body it
+    /// tracks. World frames come from [`Bridge::frame`], at the scenario's tick.
+    pub fn on_mocap(&mut self, f: &natnet::Frame, now: f64) {
         if !f.time_s.is_finite() {
             self.bad_mocap += 1;
-            return None;
+            return;
         }
         self.mocap_frames += 1;
         self.last_mocap_at = Some(now);
+        self.last_mocap_number = Some(f.number);
+        if self.stream_ids.len() < 1024 {
+            self.stream_ids.extend(f.bodies.iter().map(|b| b.id));
+        }
+        let window = self.tick_s;
+        let transform = self.transform;
         let update = |seen: &mut Option<Seen>, body: &natnet::Body| {
-            let twist = match *seen {
-                Some(s) if f.time_s > s.mocap_time_s => {
-                    let dt = f.time_s - s.mocap_time_s;
-                    let dth = (body.pose.theta - s.pose.theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                        - std::f64::consts::PI;
-                    Twist2 { vx: (body.pose.x - s.pose.x) / dt, vy: (body.pose.y - s.pose.y) / dt, omega: dth / dt }
-                }
-                Some(s) => s.twist,
-                None => Twist2::default(),
-            };
-            *seen = Some(Seen { pose: body.pose, mocap_time_s: f.time_s, twist });
+            let pose = transform.apply(body.pose);
+            match seen {
+                Some(s) => s.update(pose, f.time_s, window),
+                None => *seen = Some(Seen::new(pose, f.time_s)),
+            }
         };
         for b in f.bodies.iter().filter(|b| b.tracked) {
             if let Some(r) = self.robot_body.iter().position(|id| *id == b.id) {
@@ -193,21 +269,34 @@ impl Bridge {
             }
         }
         // A body not tracked in this frame stands still in the world frame.
-        let tracked: BTreeSet<i32> = f.bodies.iter().filter(|b| b.tracked).map(|b| b.id).collect();
+        let tracked = |id: &i32| f.bodies.iter().any(|b| b.tracked && b.id == *id);
         for (seen, body) in
             self.robots_seen.iter_mut().zip(&self.robot_body).chain(self.objects_seen.iter_mut().zip(&self.object_body))
         {
-            if let Some(s) = seen.as_mut().filter(|_| !tracked.contains(body)) {
+            if let Some(s) = seen.as_mut().filter(|_| !tracked(body)) {
                 s.twist = Twist2::default();
             }
         }
+    }
+
+    /// When the next world frame is due (wall time, s): the run's start, then every
+    /// `time.tick_s`; `None` before the start.
+    pub fn next_frame_at(&self) -> Option<f64> {
+        self.started_at.map(|t| t + self.seq as f64 * self.tick_s)
+    }
+
+    /// The world frame of now from the newest poses, once the run has started and every
+    /// robot and object has been seen tracked at least once (a body lost later keeps
+    /// its last pose, still, and its robot stops). Call it when [`Bridge::next_frame_at`]
+    /// is due; a frame late by more than a tick skips the ticks it missed.
+    pub fn frame(&mut self, now: f64) -> Option<WorldFrame> {
         let start = self.started_at?;
         let robots: Option<Vec<RobotState>> = self
             .robots_seen
             .iter()
             .enumerate()
             .map(|(i, s)| {
-                s.map(|s| RobotState {
+                s.as_ref().map(|s| RobotState {
                     id: i as u32,
                     pose: s.pose,
                     twist: s.twist,
@@ -215,6 +304,7 @@ impl Bridge {
                     phase: self.phases[i].0,
                     failure: self.phases[i].1.clone(),
                     wheels: None,
+                    battery_v: self.battery[i],
                 })
             })
             .collect();
@@ -222,23 +312,62 @@ impl Bridge {
             .objects_seen
             .iter()
             .enumerate()
-            .map(|(j, s)| s.map(|s| ObjectState { id: j as u32, pose: s.pose, twist: s.twist }))
+            .map(|(j, s)| s.as_ref().map(|s| ObjectState { id: j as u32, pose: s.pose, twist: s.twist }))
             .collect();
+        let (robots, objects) = (robots?, objects?);
         let frame = WorldFrame {
             contacts: Vec::new(),
             density: None,
             seq: self.seq,
             time_s: now - start,
             task_version: 0,
-            robots: robots?,
-            objects: objects?,
+            robots,
+            objects,
         };
-        if self.mocap_of_seq.len() == self.mocap_of_seq.capacity() {
-            self.mocap_of_seq.pop_front();
+        if let Some(n) = self.last_mocap_number {
+            if self.mocap_of_seq.len() == self.mocap_of_seq.capacity() {
+                self.mocap_of_seq.pop_front();
+            }
+            self.mocap_of_seq.push_back((self.seq, n));
         }
-        self.mocap_of_seq.push_back((self.seq, f.number));
-        self.seq += 1;
+        // The next frame is due a tick after this one's slot; a late frame does not
+        // make the next ones come in a burst.
+        let slot = ((now - start) / self.tick_s).floor().max(self.seq as f64) as u64;
+        self.seq = slot + 1;
         Some(frame)
+    }
+
+    /// A battery reading of robot `robot` (V) at `now`; true when it stops the robot
+    /// (once).
+    pub fn on_battery(&mut self, robot: u32, volts: f64, now: f64) -> bool {
+        let r = robot as usize;
+        if r >= self.battery.len() || !volts.is_finite() {
+            return false;
+        }
+        self.battery[r] = Some(volts);
+        if volts < self.battery_low_v {
+            let since = *self.battery_low_since[r].get_or_insert(now);
+            if now - since >= crate::lab::BATTERY_LOW_FOR_S && !self.battery_low[r] {
+                self.battery_low[r] = true;
+                return true;
+            }
+        } else {
+            self.battery_low_since[r] = None;
+        }
+        false
+    }
+
+    /// The low-battery threshold, V.
+    pub fn battery_low_v(&self) -> f64 {
+        self.battery_low_v
+    }
+
+    /// The robots stopped for a low battery, with their last reading (V).
+    pub fn battery_low(&self) -> Vec<(u32, f64)> {
+        (0..self.battery.len())
+            .filter(|r| self.battery_low[*r])
+            .map(|r| (r as u32, self.battery[r].unwrap_or(0.0)))
+            .collect()
     }
 
     /// Robots or objects not yet seen tracked (what a bridge waits for at start-up).
@@ -301,7 +430,7 @@ impl Bridge {
             ("coordinator", _) => {
                 self.coordinator_up = up;
                 if !up && self.started_at.is_some() {
-                    self.coordinator_lost_at.get_or_insert(now - self.started_at.unwrap_or(now));
+                    self.coordinator_lost_at.get_or_insert(now);
                 }
             }
             _ => {}
@@ -321,10 +450,29 @@ impl Bridge {
             return Ok(());
         }
         let missing: Vec<u32> = (0..self.cmds.len() as u32).filter(|i| !self.agents.contains(i)).collect();
-        Err(format!(
-            "agents {missing:?} not live, coordinator up {}, tick 0 acknowledged {}, robots {robots:?} and objects {objects:?} not yet seen by the motion capture",
-            self.coordinator_up, self.acked
-        ))
+        let mut why = Vec::new();
+        if !missing.is_empty() {
+            why.push(format!("agents {missing:?} not live"));
+        }
+        if !self.coordinator_up {
+            why.push("no coordinator".to_string());
+        } else if !self.acked {
+            why.push("tick 0 not acknowledged".to_string());
+        }
+        if !robots.is_empty() || !objects.is_empty() {
+            let bodies = |idx: &[u32], of: &[i32]| -> Vec<i32> { idx.iter().map(|i| of[*i as usize]).collect() };
+            let stream = if self.mocap_frames == 0 {
+                "no motion-capture frame yet".to_string()
+            } else {
+                format!("the stream carries rigid bodies {:?}", self.stream_ids)
+            };
+            why.push(format!(
+                "robots {robots:?} (bodies {:?}) and objects {objects:?} (bodies {:?}) not seen tracked; {stream}",
+                bodies(&robots, &self.robot_body),
+                bodies(&objects, &self.object_body)
+            ));
+        }
+        Err(why.join("; "))
     }
 
     /// Starts the run at `now`: the next motion-capture frame is world frame 0.
@@ -336,11 +484,16 @@ impl Bridge {
         self.started_at.is_some()
     }
 
-    /// Why the run cannot go on: the coordinator went before its summary.
-    pub fn lost(&self) -> Option<String> {
-        match self.summary {
-            Some(_) => None,
-            None => self.coordinator_lost_at.map(|t| format!("coordinator lost at t = {t:.2} s")),
+    /// Why the run cannot go on at `now`: the coordinator went before its summary, and
+    /// `time.watchdog_s` (the grace in which its summary may still come) has passed.
+    /// Its robots stopped the moment it went.
+    pub fn lost(&self, now: f64) -> Option<String> {
+        let start = self.started_at?;
+        match (self.summary.as_ref(), self.coordinator_lost_at) {
+            (None, Some(t)) if now - t >= self.watchdog.timeout_s() => {
+                Some(format!("coordinator lost at t = {:.2} s", t - start))
+            }
+            _ => None,
         }
     }
 
@@ -362,6 +515,10 @@ impl Bridge {
             let body_lost = self.tracked_at[r].is_none_or(|t| now - t > self.lost_body_s);
             let stop = if self.shutdown {
                 Some(Stop::Shutdown)
+            } else if self.coordinator_lost_at.is_some() && self.summary.is_none() {
+                Some(Stop::CoordinatorLost)
+            } else if self.battery_low[r] {
+                Some(Stop::BatteryLow)
             } else if silent {
                 Some(Stop::MocapSilent)
             } else if body_lost {
@@ -403,7 +560,13 @@ impl Bridge {
             rejected_by_reason: self.rejects.by_reason(),
             dropped_commands: 0,
             dropped_frames: self.bad_mocap,
-            final_objects: self.objects_seen.iter().map(|s| s.map(|s| s.pose).unwrap_or_default()).collect(),
+            final_objects: self.objects_seen.iter().map(|s| s.as_ref().map(|s| s.pose).unwrap_or_default()).collect(),
+            safety_stops: self.stops.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            battery_low: self
+                .battery_low()
+                .into_iter()
+                .map(|(robot, battery_v)| protocol::BatteryStop { robot, battery_v, threshold_v: self.battery_low_v })
+                .collect(),
         }
     }
 

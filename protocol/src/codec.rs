@@ -207,6 +207,9 @@ impl Validate for WorldFrame {
                     return Err(format!("robots[{i}].wheels: a slip that is not finite"));
                 }
             }
+            if r.battery_v.is_some_and(|v| !(0.0..=10.0).contains(&v)) {
+                return Err(format!("robots[{i}].battery_v: not a voltage in [0, 10] V"));
+            }
         }
         for (i, c) in self.contacts.iter().enumerate() {
             if !c.force.iter().chain(&c.point).all(|v| v.is_finite() && v.abs() <= 1e6) {
@@ -430,6 +433,7 @@ mod tests {
                 phase: None,
                 failure: None,
                 wheels: Some(crate::WheelSlip { longitudinal: [0.02, -0.01], lateral: [0.0, 1e-4] }),
+                battery_v: None,
             }],
             objects: vec![ObjectState {
                 id: 0,

@@ -185,6 +185,10 @@ pub struct RobotState {
     /// Its wheels' slip, from a plant that models wheel dynamics (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wheels: Option<WheelSlip>,
+    /// Its battery's voltage as its last sensor packet read it, V (the bridge, in a
+    /// lab; absent from the simulator and for links that do not read it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_v: Option<f64>,
 }
 
 /// Each driven wheel's slip, [left, right] (thesis Figs. 2.12–2.13), m/s.
@@ -199,7 +203,16 @@ pub struct WheelSlip {
 impl RobotState {
     /// Robot `id` standing at `pose`, with nothing to relay.
     pub fn at(id: u32, pose: Pose2) -> Self {
-        Self { id, pose, twist: Twist2::default(), beacon: None, phase: None, failure: None, wheels: None }
+        Self {
+            id,
+            pose,
+            twist: Twist2::default(),
+            beacon: None,
+            phase: None,
+            failure: None,
+            wheels: None,
+            battery_v: None,
+        }
     }
 }
 

@@ -60,4 +60,20 @@ pub struct SimStats {
     /// motion capture's noisy ones).
     #[serde(default)]
     pub final_objects: Vec<Pose2>,
+    /// A lab's bridge: the safety stops by reason (how many times a robot went from
+    /// driven to stopped), and the robots it stopped for a low battery.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub safety_stops: std::collections::BTreeMap<String, u64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub battery_low: Vec<BatteryStop>,
+}
+
+/// A robot the bridge stopped because its battery read low.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct BatteryStop {
+    pub robot: u32,
+    /// Its last reading, V.
+    pub battery_v: f64,
+    /// The lab's threshold, V.
+    pub threshold_v: f64,
 }

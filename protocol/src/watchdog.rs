@@ -14,6 +14,10 @@ impl Watchdog {
         Self { last: vec![None; robots], timeout_s }
     }
 
+    pub fn timeout_s(&self) -> f64 {
+        self.timeout_s
+    }
+
     pub fn fed(&mut self, robot: u32, now: f64) {
         if let Some(t) = self.last.get_mut(robot as usize) {
             *t = Some(now);

@@ -420,6 +420,8 @@ impl Simulator {
             dropped_commands: self.dropped_commands,
             dropped_frames: self.dropped_frames,
             final_objects: self.plant.frame().objects.iter().map(|o| o.pose).collect(),
+            safety_stops: Default::default(),
+            battery_low: Vec::new(),
         }
     }
 }

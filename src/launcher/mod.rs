@@ -60,6 +60,9 @@ pub struct RunOptions {
     /// (`lab.toml` and `virtual_lab.json` in the output folder) and the bridge in
     /// front of it, in real time.
     pub virtual_lab: bool,
+    /// How much the virtual lab is like a real one (its motion-capture rate and flaws,
+    /// the WiFi, the batteries).
+    pub realism: simulator::virtual_lab::Realism,
     /// Serve a live Foxglove view of the run on this `host:port` (e.g. 127.0.0.1:8765).
     pub foxglove: Option<String>,
 }

@@ -34,6 +34,13 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
     summary.interrupted = ran.interrupted;
     summary.processes = ran.processes;
     if let Some(s) = &stats {
+        // A lab's bridge stopped robots for a low battery: the verdict names them.
+        for b in &s.battery_low {
+            summary.reason = format!(
+                "{}; robot {} stopped: battery {:.2} V below {:.2} V",
+                summary.reason, b.robot, b.battery_v, b.threshold_v
+            );
+        }
         summary.metrics.simulator = Some(s.clone());
         true_push_errors(sc, s, &mut summary);
     }

@@ -46,7 +46,28 @@ fn role_args(keys_run: &str, endpoint: &str, zcfg: &Option<PathBuf>, realtime: b
 enum Plant {
     Simulator,
     Lab(PathBuf),
-    VirtualLab { lab: PathBuf, report: PathBuf },
+    VirtualLab { lab: PathBuf, report: PathBuf, realism: Vec<String> },
+}
+
+/// The virtual lab's command-line flags for `r`.
+fn realism_args(r: &simulator::virtual_lab::Realism) -> Vec<String> {
+    let mut a: Vec<String> = [
+        ("--mocap-hz", r.mocap_hz),
+        ("--mocap-noise-m", r.mocap_noise_m),
+        ("--mocap-noise-rad", r.mocap_noise_rad),
+        ("--mocap-drop", r.mocap_drop),
+        ("--wifi-latency-ms", r.wifi_latency_ms),
+        ("--wifi-jitter-ms", r.wifi_jitter_ms),
+        ("--wifi-loss", r.wifi_loss),
+    ]
+    .iter()
+    .flat_map(|(k, v)| [k.to_string(), format!("{v:?}")])
+    .collect();
+    for (robot, v) in &r.battery_v {
+        a.push("--battery".into());
+        a.push(format!("{robot}={v:?}"));
+    }
+    a
 }
 
 impl Plant {
@@ -60,8 +81,14 @@ impl Plant {
             return Ok(Plant::Lab(l.clone()));
         }
         if !opts.virtual_lab {
+            if opts.realism != simulator::virtual_lab::Realism::default() {
+                return Err(LaunchError::Input(
+                    "--mocap-*, --wifi-* and --battery shape the virtual lab: add --virtual-lab".into(),
+                ));
+            }
             return Ok(Plant::Simulator);
         }
+        opts.realism.check().map_err(|e| LaunchError::Input(format!("virtual lab: {e}")))?;
         // Free loopback ports: one UDP for NatNet, one TCP per robot.
         let mut lab = bridge::Lab::loopback(sc, 0);
         let udp = std::net::UdpSocket::bind("127.0.0.1:0").map_err(other("cannot find a free port"))?;
@@ -74,7 +101,7 @@ impl Plant {
         }
         let path = out.join("lab.toml");
         std::fs::write(&path, lab.to_toml()).map_err(other("cannot write lab.toml"))?;
-        Ok(Plant::VirtualLab { lab: path, report: out.join("virtual_lab.json") })
+        Ok(Plant::VirtualLab { lab: path, report: out.join("virtual_lab.json"), realism: realism_args(&opts.realism) })
     }
     fn is_lab(&self) -> bool {
         !matches!(self, Plant::Simulator)
@@ -328,12 +355,13 @@ fn spawn_processes(
             a.extend(["--lab".into(), lab.display().to_string()]);
             spawn_role(exe, "bridge".into(), with_bus(a), roles)?;
         }
-        Plant::VirtualLab { lab, report } => {
+        Plant::VirtualLab { lab, report, realism } => {
             let mut a = base("simulator");
             a.extend(["--virtual-lab", "--lab"].map(String::from));
             a.push(lab.display().to_string());
             a.push("--report".into());
             a.push(report.display().to_string());
+            a.extend(realism.iter().cloned());
             spawn_role(exe, "virtual lab".into(), a, roles)?;
             let mut a = base("bridge");
             a.extend(["--lab".into(), lab.display().to_string(), "--stamp-frames".into()]);

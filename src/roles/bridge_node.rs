@@ -1,7 +1,8 @@
 //! The `bridge` role's shell: the motion capture (a NatNet client), the robot links and
 //! Zenoh around [`bridge::Bridge`]. On the bus it stands where the simulator stands (its
-//! liveliness token is the simulator's): it publishes `frame` from each motion-capture
-//! frame and `sim_stats` at the end, and takes every agent's `robot/<id>/cmd`.
+//! liveliness token is the simulator's): it publishes `frame` at the scenario's tick from
+//! the newest motion-capture poses (whatever Motive's rate) and `sim_stats` at the end,
+//! and takes every agent's `robot/<id>/cmd`.
 //!
 //! NatNet: CONNECT from the client's command socket to Motive's command port, again
 //! every second until SERVERINFO comes, and whenever frames stop for a second (Motive
@@ -26,10 +27,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tokio::sync::{watch, Notify};
-use zenoh::{Session, Wait};
+use zenoh::Session;
 
 pub const SAFETY_PERIOD: Duration = Duration::from_millis(20);
-const LOSS_GRACE: Duration = Duration::from_secs(1);
 
 #[derive(Debug, Clone, Default)]
 pub struct Options {
@@ -70,6 +70,21 @@ impl Shared {
             }
             if let Some(st) = self.states.get(w.robot as usize) {
                 st.fresh_until_ms.store(fresh, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Feeds each link's newest battery reading to the core.
+    fn batteries(&mut self) {
+        let now = self.now();
+        for (r, st) in self.states.iter().enumerate() {
+            if let Some(v) = st.take_battery() {
+                if self.core.on_battery(r as u32, v, now) {
+                    tracing::warn!(
+                        "robot {r}: battery {v:.2} V below {:.2} V; stopped for the rest of the run",
+                        self.core.battery_low_v()
+                    );
+                }
             }
         }
     }
@@ -216,12 +231,17 @@ async fn serve(
     tokio::pin!(ctrl_c);
 
     let deadline = Instant::now() + STARTUP_PATIENCE;
+    let mut told = Instant::now();
     loop {
         let ready = { lock(&shared).core.ready() };
         match ready {
             Ok(()) => break,
             Err(missing) if Instant::now() >= deadline => return Err(format!("start-up: {missing}").into()),
-            Err(_) => tokio::select! {
+            Err(missing) => tokio::select! {
+                _ = async {}, if told.elapsed() >= Duration::from_secs(5) => {
+                    eprintln!("bridge: waiting: {missing}");
+                    told = Instant::now();
+                }
                 _ = wake.notified() => {}
                 _ = tokio::time::sleep(Duration::from_millis(100)) => {}
                 _ = &mut ctrl_c => return Err("stopped by Ctrl-C during start-up".into()),
@@ -238,23 +258,41 @@ async fn serve(
     }
     let limit = Duration::from_secs_f64(scenario.time.limit_s + 30.0);
     let started = Instant::now();
-    let mut lost_since: Option<Instant> = None;
     let mut safety = tokio::time::interval(SAFETY_PERIOD);
+    let frame_pub = lock(&shared).frame_pub.clone();
     loop {
+        let due = {
+            let g = lock(&shared);
+            let now = g.now();
+            g.core.next_frame_at().map_or(Duration::ZERO, |t| Duration::from_secs_f64((t - now).max(0.0)))
+        };
         tokio::select! {
             _ = safety.tick() => {}
             _ = wake.notified() => {}
+            _ = tokio::time::sleep(due) => {}
             _ = &mut ctrl_c => return Err("stopped by Ctrl-C".into()),
         }
-        let mut g = lock(&shared);
-        g.drive(None);
-        if g.core.summary().is_some() {
-            return Ok(());
-        }
-        if let Some(why) = g.core.lost() {
-            if lost_since.get_or_insert_with(Instant::now).elapsed() >= LOSS_GRACE {
+        // A world frame when its tick is due: encoded under the lock, published after it
+        // (a put never holds the safety loop).
+        let out = {
+            let mut g = lock(&shared);
+            g.batteries();
+            let now = g.now();
+            let frame = match g.core.next_frame_at() {
+                Some(t) if now >= t => g.core.frame(now),
+                _ => None,
+            };
+            g.drive(None);
+            if g.core.summary().is_some() {
+                return Ok(());
+            }
+            if let Some(why) = g.core.lost(now) {
                 return Err(why.into());
             }
+            frame.map(|f| encode(&f))
+        };
+        if let (Some(bytes), Some(p)) = (out, &frame_pub) {
+            let _ = p.put(bytes).await;
         }
         if started.elapsed() >= limit {
             return Err(format!("no summary from the coordinator after {:.0} s", limit.as_secs_f64()).into());
@@ -303,6 +341,7 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
     let mut last_frame = Instant::now();
     let mut last_sent = Instant::now() - Duration::from_secs(10);
     let mut warned = false;
+    let mut bad = super::RateLimitedLog::new("bridge: a NatNet datagram that is not a frame");
     loop {
         if lock(&shared).stopping {
             return Ok(());
@@ -340,26 +379,16 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
                 Ok(f) => {
                     last_frame = Instant::now();
                     connected = true;
-                    // Encoded under the lock, published after it (a put never holds the
-                    // safety loop).
-                    let out = {
-                        let mut g = lock(&shared);
-                        let now = g.now();
-                        match g.core.on_mocap(&f, now) {
-                            Some(frame) if !g.stopping => {
-                                g.drive(None);
-                                g.frame_pub.clone().map(|p| (p, encode(&frame)))
-                            }
-                            _ => None,
-                        }
-                    };
-                    if let Some((p, bytes)) = out {
-                        let _ = p.put(bytes).wait();
+                    let mut g = lock(&shared);
+                    let now = g.now();
+                    g.core.on_mocap(&f, now);
+                    if !g.core.started() {
+                        // Before the start nothing publishes frames: wake the start-up wait.
+                        wake.notify_one();
                     }
-                    wake.notify_one();
                 }
                 Err(e) => {
-                    tracing::debug!("{e}");
+                    bad.note(&e.to_string());
                     lock(&shared).core.on_bad_mocap();
                 }
             },

@@ -52,9 +52,24 @@ pub struct LinkState {
     pub fresh_until_ms: AtomicU64,
     /// When the robot last sent anything ([`now_ms`]).
     pub last_rx_ms: AtomicU64,
+    /// The newest battery reading, mV, and whether the bridge has taken it.
+    pub battery_mv: std::sync::atomic::AtomicU32,
+    pub battery_new: std::sync::atomic::AtomicBool,
 }
 
 impl LinkState {
+    /// A new battery reading (V), if one came since the last call.
+    pub fn take_battery(&self) -> Option<f64> {
+        self.battery_new
+            .swap(false, Ordering::Relaxed)
+            .then(|| f64::from(self.battery_mv.load(Ordering::Relaxed)) / 1000.0)
+    }
+
+    fn set_battery(&self, volts: f64) {
+        self.battery_mv.store((volts * 1000.0).round().clamp(0.0, 10_000.0) as u32, Ordering::Relaxed);
+        self.battery_new.store(true, Ordering::Relaxed);
+    }
+
     /// The command to send now: the bridge's, or zero speeds once it is stale.
     fn guarded(&self, c: Command) -> Command {
         if now_ms() > self.fresh_until_ms.load(Ordering::Relaxed) {
@@ -99,6 +114,7 @@ pub async fn wifi(robot: u32, addr: SocketAddr, mut rx: watch::Receiver<Command>
                             st.sensor_packets.fetch_add(1, Ordering::Relaxed);
                             st.left_steps.store(s.left_steps.into(), Ordering::Relaxed);
                             st.right_steps.store(s.right_steps.into(), Ordering::Relaxed);
+                            st.set_battery(s.battery_v());
                         }
                         r
                     }

@@ -52,3 +52,30 @@ impl Drop for StopGuard {
         self.0.abort();
     }
 }
+
+/// A warning for bad input that may come at a high rate (a foreign NatNet sender, a
+/// garbled link): the first one logged with its reason, then at most one line every
+/// [`RateLimitedLog::EVERY`] with how many came meanwhile. Counting stays with the core.
+pub struct RateLimitedLog {
+    what: &'static str,
+    last: Option<std::time::Instant>,
+    since: u64,
+}
+
+impl RateLimitedLog {
+    pub const EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+
+    pub fn new(what: &'static str) -> Self {
+        Self { what, last: None, since: 0 }
+    }
+
+    /// One more bad input, and why.
+    pub fn note(&mut self, why: &str) {
+        self.since += 1;
+        if self.last.is_none_or(|t| t.elapsed() >= Self::EVERY) {
+            tracing::warn!("{} ({} since the last report): {why}", self.what, self.since);
+            self.last = Some(std::time::Instant::now());
+            self.since = 0;
+        }
+    }
+}

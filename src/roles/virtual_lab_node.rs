@@ -1,17 +1,25 @@
 //! `pushswarm simulator --virtual-lab`: the plant served over the lab's protocols, no
 //! Zenoh. Every robot is a virtual e-puck2 on its lab-file address (a TCP server, one
 //! client at a time, as the robot's firmware), and the scene is a NatNet 4.1 server on
-//! the lab file's motion-capture address: unicast frames to each client's command
-//! socket, or to the multicast group. The logic is [`simulator::VirtualLab`]; this shell
-//! owns the sockets, the real-time tick and the end: Ctrl-C, `--for-s`, or every client
-//! gone for 2 s after one came (the bridge's DISCONNECT and closed robot links).
+//! the lab file's motion-capture address, as Motive serves it: unicast frames to the
+//! address each client's CONNECT came from (its command socket), or frames to the
+//! multicast group. The logic is [`simulator::VirtualLab`]; this shell owns the sockets,
+//! the two clocks (the plant's tick and the motion capture's rate), the WiFi's delays
+//! and the end: Ctrl-C, `--for-s`, or (without `--for-s`) every client gone for 2 s
+//! after one came (the bridge's DISCONNECT and closed robot links).
+//!
+//! A robot client that connects and sends nothing for [`IDLE_ROBOT`] is dropped, so it
+//! cannot hold the robot from everyone else; datagrams on the NatNet port that are no
+//! NatNet request are counted and logged (rate-limited).
 
+use super::RateLimitedLog;
 use bridge::epuck2::COMMAND_LEN;
 use bridge::lab::Link;
 use bridge::natnet::{self, Request, Server};
 use bridge::Lab;
 use protocol::Scenario;
 use serde::Serialize;
+use simulator::virtual_lab::Realism;
 use simulator::VirtualLab;
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -26,23 +34,34 @@ type Error = Box<dyn std::error::Error + Send + Sync>;
 /// A unicast client not heard from (keep-alive) for this long is forgotten; long,
 /// because some clients never keep alive (new-natnet-client 4.1.2).
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(30);
-/// The default lab's NatNet port (robot i on this + 1 + i), on 127.0.0.1.
-pub const DEFAULT_BASE_PORT: u16 = 11000;
+/// Motive's NatNet command port; the default lab's robot i is on [`DEFAULT_ROBOT_PORT`] + i.
+pub const DEFAULT_NATNET_PORT: u16 = natnet::COMMAND_PORT;
+pub const DEFAULT_ROBOT_PORT: u16 = 11001;
 /// How long the virtual lab goes on once its last client has gone.
 const IDLE_END: Duration = Duration::from_secs(2);
+/// A robot client silent this long is dropped (the robot serves one client at a time).
+pub const IDLE_ROBOT: Duration = Duration::from_secs(3);
 
 #[derive(Debug, Clone, Default)]
 pub struct Options {
     pub report: Option<PathBuf>,
     pub for_s: Option<f64>,
+    pub realism: Realism,
 }
 
 /// What the virtual lab measured, written to `--report` (JSON).
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
     pub frames: u64,
+    /// NatNet frames per second asked for, and frames dropped on purpose.
+    pub mocap_hz: f64,
+    pub dropped_frames: u64,
     pub commands: u64,
     pub bad_packets: u64,
+    /// Datagrams on the NatNet port that were no NatNet request.
+    pub bad_datagrams: u64,
+    /// Robot clients dropped for saying nothing.
+    pub idle_robot_clients: u64,
     pub natnet_clients: u64,
     /// NatNet frame sent → the first wheel command for it on the robot's socket, ms
     /// (commands stamped by `pushswarm bridge --stamp-frames`).
@@ -61,6 +80,8 @@ struct Shared {
     robot_links: usize,
     idle_since: Option<Instant>,
     frames: u64,
+    bad_datagrams: u64,
+    idle_robot_clients: u64,
     /// The newest frame sent (what a frame request gets: asking must not step the stream).
     last_frame: Option<Vec<u8>>,
 }
@@ -74,8 +95,12 @@ impl Shared {
         let (med, p99) = mechanics::stats::median_p99(&mut l);
         Report {
             frames: self.frames,
+            mocap_hz: self.lab.realism().mocap_hz,
+            dropped_frames: self.lab.dropped_frames,
             commands: self.lab.commands,
             bad_packets: self.lab.bad_packets,
+            bad_datagrams: self.bad_datagrams,
+            idle_robot_clients: self.idle_robot_clients,
             natnet_clients: self.ever_clients,
             latency_samples: l.len(),
             latency_median_ms: med,
@@ -91,7 +116,8 @@ fn lock(s: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 
 /// Serves the lab until its end; returns what it measured.
 pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, Error> {
-    let core = VirtualLab::new(&scenario, &lab)?;
+    let core = VirtualLab::new(&scenario, &lab, opts.realism.clone())?;
+    let mocap_hz = opts.realism.mocap_hz;
     let shared = Arc::new(Mutex::new(Shared {
         lab: core,
         t0: Instant::now(),
@@ -100,25 +126,29 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
         robot_links: 0,
         idle_since: None,
         frames: 0,
+        bad_datagrams: 0,
+        idle_robot_clients: 0,
         last_frame: None,
     }));
     let udp =
         Arc::new(UdpSocket::bind(lab.mocap.server).await.map_err(|e| format!("NatNet {}: {e}", lab.mocap.server))?);
+    let mut robots = Vec::new();
     for (i, r) in lab.robots.iter().enumerate() {
         if let Link::Wifi(addr) = r.link {
             let l = TcpListener::bind(addr).await.map_err(|e| format!("robot {} at {addr}: {e}", r.id))?;
             let robot = scenario.robots.iter().position(|s| s.id == r.id).unwrap_or(i);
+            robots.push(format!("{} on {addr}", r.id));
             tokio::spawn(serve_robot(l, robot, shared.clone()));
         }
     }
+    let multicast = lab.mocap.multicast;
     eprintln!(
-        "virtual lab: NatNet on {}, {} e-puck2 robots from {}",
+        "virtual lab: NatNet 4.1 on {} ({}, {mocap_hz} Hz); e-puck2 robots {}",
         lab.mocap.server,
-        lab.robots.len(),
-        lab.robots.first().map(|r| format!("{:?}", r.link)).unwrap_or_default()
+        multicast.map_or("unicast to each client's command socket".to_string(), |g| format!("multicast to {g}")),
+        robots.join(", ")
     );
     tokio::spawn(serve_natnet(udp.clone(), shared.clone()));
-    let multicast = lab.mocap.multicast;
     if let Some(g) = multicast {
         if let std::net::IpAddr::V4(local) = lab.mocap.local {
             let _ = socket2_multicast_if(&udp, local);
@@ -126,44 +156,59 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
         let _ = udp.set_multicast_ttl_v4(if g.ip().is_loopback() { 0 } else { 1 });
     }
     let tick = Duration::from_secs_f64(scenario.time.tick_s);
-    let mut interval = tokio::time::interval(tick);
-    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut plant_clock = tokio::time::interval(tick);
+    plant_clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut mocap_clock = tokio::time::interval(Duration::from_secs_f64(1.0 / mocap_hz));
+    mocap_clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let started = Instant::now();
     let ctrl_c = super::stop_signal();
     tokio::pin!(ctrl_c);
     let mut last_report = Instant::now();
     loop {
-        tokio::select! {
-            _ = interval.tick() => {}
-            _ = &mut ctrl_c => break,
-        }
-        let (datagram, to) = {
-            let mut g = lock(&shared);
-            let now = g.now();
-            g.lab.step();
-            let d = g.lab.frame(now)?;
-            g.last_frame = Some(d.clone());
-            g.frames += 1;
-            g.clients.retain(|_, t| t.elapsed() < CLIENT_TIMEOUT);
-            let idle = g.ever_clients > 0 && g.clients.is_empty() && g.robot_links == 0;
-            match (idle, g.idle_since) {
-                (true, None) => g.idle_since = Some(Instant::now()),
-                (false, _) => g.idle_since = None,
-                _ => {}
+        let send = tokio::select! {
+            _ = plant_clock.tick() => {
+                let mut g = lock(&shared);
+                let now = g.now();
+                g.lab.step(now);
+                false
             }
-            let to: Vec<SocketAddr> = match multicast {
-                Some(g) => vec![g],
-                None => g.clients.keys().copied().collect(),
-            };
-            (d, to)
+            _ = mocap_clock.tick() => true,
+            _ = &mut ctrl_c => break,
         };
-        for a in to {
-            let _ = udp.send_to(&datagram, a).await;
+        if send {
+            let (datagram, to) = {
+                let mut g = lock(&shared);
+                let now = g.now();
+                let d = g.lab.frame(now)?;
+                g.clients.retain(|_, t| t.elapsed() < CLIENT_TIMEOUT);
+                let idle = g.ever_clients > 0 && g.clients.is_empty() && g.robot_links == 0;
+                match (idle, g.idle_since) {
+                    (true, None) => g.idle_since = Some(Instant::now()),
+                    (false, _) => g.idle_since = None,
+                    _ => {}
+                }
+                if let Some(d) = &d {
+                    g.last_frame = Some(d.clone());
+                    g.frames += 1;
+                }
+                let to: Vec<SocketAddr> = match multicast {
+                    Some(g) => vec![g],
+                    None => g.clients.keys().copied().collect(),
+                };
+                (d, to)
+            };
+            if let Some(d) = datagram {
+                for a in to {
+                    let _ = udp.send_to(&d, a).await;
+                }
+            }
         }
         let g = lock(&shared);
-        if g.idle_since.is_some_and(|t| t.elapsed() >= IDLE_END)
-            || opts.for_s.is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-        {
+        let done = match opts.for_s {
+            Some(s) => started.elapsed().as_secs_f64() >= s,
+            None => g.idle_since.is_some_and(|t| t.elapsed() >= IDLE_END),
+        };
+        if done {
             break;
         }
         if last_report.elapsed() >= Duration::from_secs(1) {
@@ -206,6 +251,7 @@ async fn serve_natnet(udp: Arc<UdpSocket>, shared: Arc<Mutex<Shared>>) {
         tracing::error!("virtual lab: cannot encode the NatNet handshake");
         return;
     };
+    let mut bad = RateLimitedLog::new("virtual lab: a datagram on the NatNet port that is no NatNet request");
     loop {
         let Ok((n, from)) = udp.recv_from(&mut buf).await else { continue };
         let reply = match natnet::parse_request(&buf[..n]) {
@@ -227,8 +273,16 @@ async fn serve_natnet(udp: Arc<UdpSocket>, shared: Arc<Mutex<Shared>>) {
             Ok(Request::ModelDef) => Some(model.clone()),
             Ok(Request::Frame) => lock(&shared).last_frame.clone(),
             Ok(Request::Command(c)) => Some(Server::response(&c)),
-            Ok(Request::Unknown(_)) => Some(vec![100, 0, 0, 0]),
-            Err(_) => None,
+            Ok(Request::Unknown(id)) => {
+                lock(&shared).bad_datagrams += 1;
+                bad.note(&format!("message id {id} from {from}"));
+                Some(vec![100, 0, 0, 0])
+            }
+            Err(e) => {
+                lock(&shared).bad_datagrams += 1;
+                bad.note(&format!("{e} ({n} bytes from {from})"));
+                None
+            }
         };
         if let Some(r) = reply {
             let _ = udp.send_to(&r, from).await;
@@ -236,19 +290,44 @@ async fn serve_natnet(udp: Arc<UdpSocket>, shared: Arc<Mutex<Shared>>) {
     }
 }
 
-/// One virtual e-puck2: accepts one client at a time; answers each 21-byte command.
-/// A packet that is not a command closes the link, as the firmware resynchronises on
-/// a fresh connection.
+/// One virtual e-puck2: accepts one client at a time; answers each 21-byte command once
+/// the WiFi has delivered it. A packet that is not a command closes the link, as the
+/// firmware resynchronises on a fresh connection; so does a client silent for
+/// [`IDLE_ROBOT`].
 async fn serve_robot(listener: TcpListener, robot: usize, shared: Arc<Mutex<Shared>>) {
     loop {
-        let Ok((mut sock, _)) = listener.accept().await else { continue };
+        let Ok((sock, _)) = listener.accept().await else { continue };
         let _ = sock.set_nodelay(true);
         lock(&shared).robot_links += 1;
-        let mut packet = [0u8; COMMAND_LEN];
-        loop {
-            if sock.read_exact(&mut packet).await.is_err() {
-                break;
+        let (mut rd, mut wr) = sock.into_split();
+        // The air: packets read at once, delivered to the robot when the WiFi says.
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<([u8; COMMAND_LEN], Instant)>();
+        let s = shared.clone();
+        let reader = tokio::spawn(async move {
+            let mut packet = [0u8; COMMAND_LEN];
+            loop {
+                match tokio::time::timeout(IDLE_ROBOT, rd.read_exact(&mut packet)).await {
+                    Ok(Ok(_)) => {}
+                    Ok(Err(_)) => return,
+                    Err(_) => {
+                        lock(&s).idle_robot_clients += 1;
+                        tracing::warn!("virtual robot {robot}: its client said nothing for {IDLE_ROBOT:?}; dropped");
+                        return;
+                    }
+                }
+                let at = {
+                    let mut g = lock(&s);
+                    let now = g.now();
+                    let d = g.lab.wifi_delay_s(robot, now);
+                    Instant::now() + Duration::from_secs_f64(d)
+                };
+                if tx.send((packet, at)).is_err() {
+                    return;
+                }
             }
+        });
+        while let Some((packet, at)) = rx.recv().await {
+            tokio::time::sleep_until(at.into()).await;
             let reply = {
                 let mut g = lock(&shared);
                 let now = g.now();
@@ -256,7 +335,7 @@ async fn serve_robot(listener: TcpListener, robot: usize, shared: Arc<Mutex<Shar
             };
             match reply {
                 Ok(r) => {
-                    if sock.write_all(&r).await.is_err() {
+                    if wr.write_all(&r).await.is_err() {
                         break;
                     }
                 }
@@ -266,6 +345,7 @@ async fn serve_robot(listener: TcpListener, robot: usize, shared: Arc<Mutex<Shar
                 }
             }
         }
+        reader.abort();
         lock(&shared).robot_links -= 1;
     }
 }
