@@ -283,6 +283,21 @@ pub enum Cmd {
         #[command(flatten)]
         bus: Bus,
     },
+    /// The e-stop: zero wheel speeds to every robot of a lab file, at once, each over a
+    /// link of its own (no bridge, no router, no motion capture needed). An e-puck2
+    /// serves one WiFi client at a time: a robot still held by a live bridge does not
+    /// answer (stop the bridge, or use this once it is gone). Exit 0 only when every
+    /// robot acknowledged.
+    #[command(after_help = "Example:
+  pushswarm stop --lab lab.toml")]
+    Stop {
+        /// The lab file (its robots' links).
+        #[arg(long, value_name = "FILE")]
+        lab: PathBuf,
+        /// How long to keep trying each robot, s.
+        #[arg(long, value_name = "SECONDS", default_value_t = 3.0)]
+        patience_s: f64,
+    },
     /// The task layer: targets, the swarm's density, the run's summary.
     #[command(after_help = "Example:
   pushswarm coordinator --scenario s.toml --run lab-1 --connect tcp/192.168.1.10:7447")]

@@ -371,3 +371,26 @@ fn closed_loop_placement(
     );
     ExitCode::SUCCESS
 }
+
+/// `pushswarm stop --lab`: zero speeds to every robot of the lab over its own links; a
+/// line per robot; exit 0 only when all acknowledged, 1 otherwise.
+pub fn stop(lab: &bridge::Lab, patience: std::time::Duration) -> ExitCode {
+    let results = crate::roles::direct::stop_all(lab, patience);
+    let mut all = true;
+    for (robot, r) in &results {
+        match r {
+            Ok(t) => println!("robot {robot}: stopped (acknowledged in {:.0} ms)", t.as_secs_f64() * 1e3),
+            Err(e) => {
+                all = false;
+                println!("robot {robot}: NOT STOPPED: {e}");
+            }
+        }
+    }
+    if all {
+        println!("every robot ({}) stopped", results.len());
+        ExitCode::SUCCESS
+    } else {
+        println!("some robots did not acknowledge: stop them by hand (their power switch)");
+        ExitCode::from(1)
+    }
+}

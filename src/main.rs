@@ -226,12 +226,33 @@ fn dispatch(cmd: Cmd) -> ExitCode {
                 Ok(l) => l,
                 Err(e) => return exit::bad_input(e),
             };
+            // Bad input is told before anything starts (the guardian's child would only repeat it).
+            let checked =
+                Keys::new(&bus.run).map_err(|e| e.to_string()).and_then(|k| bridge::Bridge::new(&sc, &lab, k));
+            if let Err(e) = checked {
+                return exit::bad_input(e);
+            }
+            if std::env::var_os(pushswarm::roles::guardian::ENV).is_none() {
+                // This process is the guardian; the bridge proper runs in the link process.
+                return pushswarm::roles::guardian::guard(&lab);
+            }
+            pushswarm::roles::guardian::beat_if_guarded();
             role("bridge", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
                 let keys = Keys::new(&bus.run)?;
                 let s = pushswarm::bus::client(&opts).await?;
                 let o = pushswarm::roles::bridge_node::Options { stamp_frames };
                 pushswarm::roles::bridge_node::run(s, keys, sc, lab, o).await
             })
+        }
+        Cmd::Stop { lab, patience_s } => {
+            let lab = match bridge::Lab::load(&lab) {
+                Ok(l) => l,
+                Err(e) => return exit::bad_input(e),
+            };
+            if !(patience_s.is_finite() && (0.05..=60.0).contains(&patience_s)) {
+                return exit::bad_input(format!("--patience-s {patience_s} is outside [0.05, 60]"));
+            }
+            commands::stop(&lab, std::time::Duration::from_secs_f64(patience_s))
         }
         Cmd::Coordinator { scenario, bus } => {
             let (sc, opts) = match role_inputs(&scenario, &bus) {

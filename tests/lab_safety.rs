@@ -115,8 +115,35 @@ fn moving_since(log: &Log, t: Instant) -> bool {
     !after.is_empty() && after.iter().all(|(_, a, b)| *a != 0 && *b != 0)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
+/// The robots, the motion capture, the bus and a running `pushswarm bridge` (its
+/// guardian; the link process is its child).
+struct Rig {
+    _tmp: tempfile::TempDir,
+    log0: Log,
+    log1: Log,
+    drop_link: Arc<AtomicBool>,
+    connects: Arc<AtomicU64>,
+    serial_stop: Arc<AtomicBool>,
+    mocap_on: Arc<AtomicBool>,
+    track0: Arc<AtomicBool>,
+    agents_on: Arc<AtomicBool>,
+    last_cmd: Arc<Mutex<Instant>>,
+    bridge: tokio::process::Child,
+    acker: tokio::task::JoinHandle<()>,
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    _frames: zenoh::pubsub::Subscriber<()>,
+    _session: zenoh::Session,
+    _router: zenoh::Session,
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        self.serial_stop.store(true, Ordering::SeqCst);
+        self.acker.abort();
+    }
+}
+
+async fn rig() -> Rig {
     let tmp = tempfile::tempdir().unwrap();
     let sc = scenario(tmp.path());
 
@@ -227,7 +254,7 @@ async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
         }
     });
 
-    let mut bridge = tokio::process::Command::new(env!("CARGO_BIN_EXE_pushswarm"))
+    let bridge = tokio::process::Command::new(env!("CARGO_BIN_EXE_pushswarm"))
         .args(["bridge", "--scenario"])
         .arg(&sc)
         .arg("--lab")
@@ -236,13 +263,53 @@ async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
         .kill_on_drop(true)
         .spawn()
         .unwrap();
-    let wait_moving = |log: Log, what: &'static str| async move {
-        let t0 = Instant::now();
-        while !moving_since(&log, Instant::now() - Duration::from_millis(200)) {
-            assert!(t0.elapsed() < Duration::from_secs(30), "{what}: the robot does not move");
-            tokio::time::sleep(Duration::from_millis(50)).await;
+    Rig {
+        _tmp: tmp,
+        log0,
+        log1,
+        drop_link,
+        connects,
+        serial_stop,
+        mocap_on,
+        track0,
+        agents_on,
+        last_cmd,
+        bridge,
+        acker,
+        _tokens: tokens,
+        _frames,
+        _session: s,
+        _router,
+    }
+}
+
+async fn wait_moving(log: Log, what: &'static str) {
+    let t0 = Instant::now();
+    while !moving_since(&log, Instant::now() - Duration::from_millis(200)) {
+        assert!(t0.elapsed() < Duration::from_secs(30), "{what}: the robot does not move");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The bridge's link process: the guardian's only child.
+fn link_process(guardian: u32) -> u32 {
+    let t0 = Instant::now();
+    loop {
+        let children =
+            std::fs::read_to_string(format!("/proc/{guardian}/task/{guardian}/children")).unwrap_or_default();
+        if let Some(pid) = children.split_whitespace().next().and_then(|p| p.parse().ok()) {
+            return pid;
         }
-    };
+        assert!(t0.elapsed() < Duration::from_secs(10), "the guardian {guardian} has no link process");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
+    let mut rig = rig().await;
+    let Rig { log0, log1, drop_link, connects, mocap_on, track0, agents_on, last_cmd, bridge, .. } = &mut rig;
+    let (log0, log1) = (log0.clone(), log1.clone());
     wait_moving(log0.clone(), "wifi, start").await;
     wait_moving(log1.clone(), "serial, start").await;
     // 2 rad/s = 318 steps/s on both wires.
@@ -302,7 +369,36 @@ async fn every_safety_stop_puts_zero_speeds_on_the_wire_within_its_limit() {
         assert!(after <= SLACK_S + 0.1, "{what}: {after:.3} s");
         assert_eq!(log.lock().unwrap().last().map(|c| (c.1, c.2)), Some((0, 0)), "{what}: the last command");
     }
-    serial_stop.store(true, Ordering::SeqCst);
-    acker.abort();
-    drop(tokens);
+}
+
+/// The link process is killed (kill -9) or stopped (SIGSTOP) mid-run: its guardian puts
+/// zero speeds on both wires within 300 ms, on links of its own.
+async fn guardian_stops_the_robots(sig: &str) {
+    let rig = &mut rig().await;
+    wait_moving(rig.log0.clone(), "wifi, start").await;
+    wait_moving(rig.log1.clone(), "serial, start").await;
+    let link = link_process(rig.bridge.id().unwrap());
+    let t = Instant::now();
+    assert!(std::process::Command::new("kill").args([sig, &link.to_string()]).status().unwrap().success());
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    for (log, what) in [(&rig.log0, "wifi"), (&rig.log1, "serial")] {
+        let after = stopped_after(log, t).unwrap_or_else(|| panic!("{sig} {what}: no zero speeds"));
+        eprintln!("{sig} of the link process, {what}: zero speeds {:.0} ms after", after * 1e3);
+        assert!(after <= 0.3, "{sig} {what}: zero speeds {after:.3} s after (limit 0.3 s)");
+        assert_eq!(log.lock().unwrap().last().map(|c| (c.1, c.2)), Some((0, 0)), "{sig} {what}: the last command");
+    }
+    // The guardian exits with an error: the bridge did not end well.
+    let status =
+        tokio::time::timeout(Duration::from_secs(10), rig.bridge.wait()).await.expect("the guardian exits").unwrap();
+    assert_eq!(status.code(), Some(3), "{sig}: {status}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_guardian_stops_every_robot_when_the_link_process_is_killed() {
+    guardian_stops_the_robots("-KILL").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_guardian_stops_every_robot_when_the_link_process_is_stopped() {
+    guardian_stops_the_robots("-STOP").await;
 }

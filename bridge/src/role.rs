@@ -84,6 +84,9 @@ struct Seen {
     history: VecDeque<(f64, Pose2)>,
 }
 
+/// Battery readings below this are no readings, V.
+pub const NO_BATTERY_READING_V: f64 = 1.0;
+
 /// Samples kept per body for its velocity: a tick at 360 Hz and more.
 const HISTORY: usize = 64;
 
@@ -338,10 +341,11 @@ impl Bridge {
     }
 
     /// A battery reading of robot `robot` (V) at `now`; true when it stops the robot
-    /// (once).
+    /// (once). A reading under [`NO_BATTERY_READING_V`] is no reading (a robot cannot
+    /// run on it: the firmware sent no measurement) and is ignored.
     pub fn on_battery(&mut self, robot: u32, volts: f64, now: f64) -> bool {
         let r = robot as usize;
-        if r >= self.battery.len() || !volts.is_finite() {
+        if r >= self.battery.len() || !volts.is_finite() || volts < NO_BATTERY_READING_V {
             return false;
         }
         self.battery[r] = Some(volts);

@@ -3,6 +3,8 @@
 pub mod agent_node;
 pub mod bridge_node;
 pub mod coordinator_node;
+pub mod direct;
+pub mod guardian;
 pub mod links;
 pub mod simulator_node;
 pub mod virtual_lab_node;
