@@ -407,7 +407,8 @@ pub enum Cmd {
     },
     /// Re-run fresh agent and coordinator cores over a recorded run's inputs and compare
     /// their outputs with the recorded ones, byte for byte; prints the first difference.
-    /// Exit 0 when identical, 1 when they differ.
+    /// Needs a lockstep recording (the default of `pushswarm run`): a real-time, lab or
+    /// virtual-lab recording is refused (exit 2). Exit 0 when identical, 1 when they differ.
     #[command(after_help = "Example:\n  pushswarm replay runs/goto-8-1700000000000/run.mcap --robot 3")]
     Replay {
         /// The run's recording.

@@ -155,8 +155,17 @@ fn ns(t: f64) -> u64 {
     (t.max(0.0) * 1e9).round() as u64
 }
 
+/// How a recorded run was paced (the `run` metadata's `clock`).
+pub const CLOCK_LOCKSTEP: &str = "lockstep";
+pub const CLOCK_REALTIME: &str = "realtime";
+pub const CLOCK_UNKNOWN: &str = "unknown";
+
 impl Recorder {
-    pub fn create(path: &Path, root: &str, scenario: &Scenario) -> Result<Self, Error> {
+    /// A recording of `scenario` at `path`; `clock` says how the run was paced
+    /// ([`CLOCK_LOCKSTEP`], [`CLOCK_REALTIME`], or [`CLOCK_UNKNOWN`] for `pushswarm
+    /// record`, which joins a run it did not start), kept in the file's metadata for
+    /// `pushswarm replay`.
+    pub fn create(path: &Path, root: &str, scenario: &Scenario, clock: &str) -> Result<Self, Error> {
         let file = BufWriter::new(File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?);
         let mut w = mcap::WriteOptions::new()
             .profile("pushswarm")
@@ -165,6 +174,8 @@ impl Recorder {
         let mut meta = BTreeMap::new();
         meta.insert("json".to_string(), serde_json::to_string(scenario)?);
         w.write_metadata(&mcap::records::Metadata { name: "scenario".into(), metadata: meta })?;
+        let clock_meta = BTreeMap::from([("clock".to_string(), clock.to_string())]);
+        w.write_metadata(&mcap::records::Metadata { name: "run".into(), metadata: clock_meta })?;
         let scene_schema = w.add_schema(scene::SCHEMA_NAME, "jsonschema", &serde_json::to_vec(&scene::schema())?)?;
         let scene = w.add_channel(scene_schema, scene::TOPIC, "json", &BTreeMap::new())?;
         // A track run: the reference its robot follows, to plot its errors against.

@@ -133,6 +133,17 @@ fn read(path: &Path) -> Result<(Scenario, Keys, Vec<Recorded>), String> {
         }
     }
     let scenario = scenario.ok_or_else(|| format!("{}: no recorded scenario", path.display()))?;
+    for idx in summary.metadata_indexes.iter().filter(|i| i.name == "run") {
+        let m = mcap::read::metadata(&bytes, idx).map_err(err)?;
+        if m.metadata.get("clock").map(String::as_str) == Some(crate::recorder::CLOCK_REALTIME) {
+            return Err(format!(
+                "{}: recorded in real time (a lab, a virtual lab or --realtime run): replay needs a lockstep \
+                 recording, where every agent answered every tick; in real time agents act on the newest \
+                 frame, so there is no tick-by-tick input to replay",
+                path.display()
+            ));
+        }
+    }
     let mut msgs = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(err)? {
         let m = m.map_err(err)?;

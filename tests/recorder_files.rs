@@ -38,7 +38,7 @@ fn readable(bytes: &[u8]) -> Vec<(String, Option<String>)> {
 fn a_finished_file_has_every_message_with_its_schema() {
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("run.mcap");
-    let mut r = Recorder::create(&p, "pushswarm/t", &scenario()).unwrap();
+    let mut r = Recorder::create(&p, "pushswarm/t", &scenario(), pushswarm::recorder::CLOCK_LOCKSTEP).unwrap();
     for k in 0..5 {
         r.record("pushswarm/t/frame", &frame(k)).unwrap();
     }
@@ -60,7 +60,7 @@ fn a_finished_file_has_every_message_with_its_schema() {
 fn a_killed_run_leaves_the_flushed_messages_readable() {
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("run.mcap");
-    let mut r = Recorder::create(&p, "pushswarm/t", &scenario()).unwrap();
+    let mut r = Recorder::create(&p, "pushswarm/t", &scenario(), pushswarm::recorder::CLOCK_LOCKSTEP).unwrap();
     r.record("pushswarm/t/frame", &frame(0)).unwrap();
     // The recorder flushes once a second on its own.
     std::thread::sleep(Duration::from_millis(1100));
@@ -70,4 +70,27 @@ fn a_killed_run_leaves_the_flushed_messages_readable() {
     let msgs = readable(&std::fs::read(&p).unwrap());
     let frames = msgs.iter().filter(|m| m.0 == "pushswarm/t/frame").count();
     assert!(frames >= 1, "flushed frames are readable: {msgs:?}");
+}
+
+#[test]
+fn replay_of_a_real_time_recording_exits_2_and_says_it_needs_a_lockstep_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let replay = |clock: &str| {
+        let p = tmp.path().join(format!("{clock}.mcap"));
+        let mut r = Recorder::create(&p, "pushswarm/t", &scenario(), clock).unwrap();
+        for k in 0..3 {
+            r.record("pushswarm/t/frame", &frame(k)).unwrap();
+        }
+        r.finish().unwrap();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_pushswarm")).arg("replay").arg(&p).output().unwrap();
+        (o.status.code(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+    };
+    let (code, text) = replay(pushswarm::recorder::CLOCK_REALTIME);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(text.contains("replay needs a lockstep recording"), "{text}");
+    // The same messages recorded in lockstep are replayed (and differ: the demo's agents
+    // answered nothing here), not refused.
+    let (code, text) = replay(pushswarm::recorder::CLOCK_LOCKSTEP);
+    assert_ne!(code, Some(2), "{text}");
+    assert!(!text.contains("lockstep recording"), "{text}");
 }

@@ -189,7 +189,13 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
     }
     let run = opts.run.clone().unwrap_or_else(|| run_name(&sc.name));
     let keys = Keys::new(&run).map_err(LaunchError::Input)?;
-    let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
+    let lab = opts.lab.is_some() || opts.virtual_lab;
+    let clock = if (opts.realtime || lab) && opts.transport != Transport::None {
+        crate::recorder::CLOCK_REALTIME
+    } else {
+        crate::recorder::CLOCK_LOCKSTEP
+    };
+    let mut recorder = Recorder::create(&out.join("run.mcap"), keys.root(), &sc, clock).map_err(other("recorder"))?;
     attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
     tracing::debug!(
         "run {run}: starting {} ({} robots, seed {}, {:?} transport{}), outputs in {}",

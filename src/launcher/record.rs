@@ -40,7 +40,8 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     std::fs::create_dir_all(&opts.out).map_err(other(&format!("cannot create {}", opts.out.display())))?;
     let json = serde_json::to_vec_pretty(&sc).map_err(other("scenario"))?;
     std::fs::write(opts.out.join("scenario.json"), json).map_err(other("cannot write scenario.json"))?;
-    let mut recorder = Recorder::create(&opts.out.join("run.mcap"), keys.root(), &sc).map_err(other("recorder"))?;
+    let mut recorder = Recorder::create(&opts.out.join("run.mcap"), keys.root(), &sc, crate::recorder::CLOCK_UNKNOWN)
+        .map_err(other("recorder"))?;
     super::attach_live(&mut recorder, opts.foxglove.as_deref(), keys.root()).await?;
     let _signals = crate::roles::on_stop_signal(move || {
         let _ = tx.send(Event::Stop);
