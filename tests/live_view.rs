@@ -1,7 +1,10 @@
 //! The live view (issue 14, item 7): `pushswarm run --foxglove` serves a Foxglove
 //! WebSocket server while the run goes; a plain WebSocket client (the Foxglove protocol,
 //! `foxglove.sdk.v1`) sees every topic the shipped layout uses advertised under a name
-//! without the run's, subscribes, and receives the frames and the 3D scene as JSON.
+//! without the run's, subscribes, and receives the frames and the 3D scene as JSON; and
+//! Foxglove's own npm client (`@foxglove/ws-protocol`, its default subprotocol
+//! `foxglove.websocket.v1`), joining seconds late, still gets the task and the scene sent
+//! before it came, and the summary.
 
 use futures_util::{SinkExt, StreamExt};
 use std::collections::BTreeMap;
@@ -56,6 +59,28 @@ async fn a_foxglove_client_sees_the_run_live_on_the_layouts_topics() {
         .kill_on_drop(true)
         .spawn()
         .unwrap();
+    // Foxglove's own client, late: the task and the scene went out before it came.
+    let node_modules = std::env::var_os("PUSHSWARM_ORACLE_NODE_MODULES")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| root.join("target/lab-node/node_modules"));
+    assert!(
+        node_modules.join("@foxglove/ws-protocol").exists(),
+        "{} has no @foxglove/ws-protocol: run scripts/test, which installs it",
+        node_modules.display()
+    );
+    let late = {
+        let (root, node_modules) = (root.to_path_buf(), node_modules.clone());
+        tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_secs(4)).await;
+            tokio::process::Command::new("node")
+                .arg(root.join("tests/oracles/foxglove_client.js"))
+                .args([&format!("ws://127.0.0.1:{port}"), "90", "/task", "/scene", "/frame", "/summary"])
+                .env("NODE_PATH", &node_modules)
+                .output()
+                .await
+                .unwrap()
+        })
+    };
     let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
     req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
     let t0 = Instant::now();
@@ -106,6 +131,23 @@ async fn a_foxglove_client_sees_the_run_live_on_the_layouts_topics() {
         }
     }
     let _ = tokio::time::timeout(Duration::from_secs(30), run.wait()).await;
+    let out = tokio::time::timeout(Duration::from_secs(120), late).await.expect("the npm client ends").unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "@foxglove/ws-protocol: {}\n{text}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let of = |t: &str| lines.iter().find(|l| l["topic"] == t).map(|l| l["message"].clone());
+    assert_eq!(lines.last().unwrap()["protocol"], "foxglove.websocket.v1", "{text}");
+    let task: protocol::Task =
+        serde_json::from_value(of("/task").expect("the task, sent before the client came")).unwrap();
+    assert!(task.version >= 1, "{task:?}");
+    let summary: protocol::RunSummary = serde_json::from_value(of("/summary").expect("the summary")).unwrap();
+    assert!(summary.success, "{summary:?}");
+    assert!(of("/scene").unwrap()["entities"].as_array().is_some_and(|e| !e.is_empty()));
     for t in &wanted {
         assert!(channels.contains_key(t), "the layout's {t} is not advertised: {:?}", channels.keys());
     }

@@ -226,6 +226,9 @@ pub async fn run(opts: RunOptions) -> Result<RunOutcome, LaunchError> {
         }
     };
     if let Some(l) = ran.recorder.take_live() {
+        // Viewers subscribe to a topic after its first message advertises it: the view
+        // stays a moment so that they get the summary too.
+        tokio::time::sleep(crate::live::LINGER).await;
         l.stop().await;
     }
     let outcome = outputs::write(&sc, &run, &out, ran)?;

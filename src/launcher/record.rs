@@ -52,6 +52,7 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     let w = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, |_, _, _, _| Ok(None)).await?;
     drop(s);
     if let Some(l) = recorder.take_live() {
+        tokio::time::sleep(crate::live::LINGER).await;
         l.stop().await;
     }
     outputs::write(
