@@ -104,6 +104,26 @@ impl VirtualLabArgs {
     }
 }
 
+#[derive(Subcommand)]
+pub enum LabCmd {
+    /// Lists the rigid bodies the motion capture streams (id, name, pose, tracked)
+    /// against the lab file (missing, unexpected), reads each robot's sensors and
+    /// battery over its own link and, with --jog, moves each robot ~2.5 cm forward and
+    /// back, one at a time, checking that its mapped body is the one that moved. A table;
+    /// exit 0 only when every robot and object is ready (1 otherwise).
+    #[command(after_help = "Examples:
+  pushswarm lab check --lab lab.toml
+  pushswarm lab check --lab lab.toml --jog")]
+    Check {
+        /// The lab file.
+        #[arg(long, value_name = "FILE")]
+        lab: PathBuf,
+        /// Move each robot a few centimetres forward and back (slowly, one at a time).
+        #[arg(long)]
+        jog: bool,
+    },
+}
+
 /// The scenario a simulator, bridge or coordinator runs.
 #[derive(Args, Clone)]
 pub struct ScenarioArgs {
@@ -283,6 +303,9 @@ pub enum Cmd {
         #[command(flatten)]
         bus: Bus,
     },
+    /// The lab, before every run: `pushswarm lab check --lab LAB.toml [--jog]`.
+    #[command(subcommand)]
+    Lab(LabCmd),
     /// The e-stop: zero wheel speeds to every robot of a lab file, at once, each over a
     /// link of its own (no bridge, no router, no motion capture needed). An e-puck2
     /// serves one WiFi client at a time: a robot still held by a live bridge does not

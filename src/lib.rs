@@ -11,6 +11,7 @@ pub mod closed_loop;
 pub mod commands;
 pub mod exit;
 pub mod harness;
+pub mod lab_check;
 pub mod launcher;
 pub mod line_tracking;
 pub mod live;

@@ -5,7 +5,7 @@
 mod cli;
 
 use clap::{CommandFactory, Parser};
-use cli::{Bus, Cli, Cmd};
+use cli::{Bus, Cli, Cmd, LabCmd};
 use protocol::keys::Keys;
 use pushswarm::bench_cmds;
 use pushswarm::commands;
@@ -243,6 +243,23 @@ fn dispatch(cmd: Cmd) -> ExitCode {
                 let o = pushswarm::roles::bridge_node::Options { stamp_frames };
                 pushswarm::roles::bridge_node::run(s, keys, sc, lab, o).await
             })
+        }
+        Cmd::Lab(LabCmd::Check { lab, jog }) => {
+            let lab = match bridge::Lab::load(&lab) {
+                Ok(l) => l,
+                Err(e) => return exit::bad_input(e),
+            };
+            match pushswarm::lab_check::run(&lab, jog) {
+                Ok(check) => {
+                    print!("{}", check.table());
+                    if check.problems().is_empty() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => exit::internal(e),
+            }
         }
         Cmd::Stop { lab, patience_s } => {
             let lab = match bridge::Lab::load(&lab) {

@@ -95,6 +95,11 @@ pub fn connect_request() -> Vec<u8> {
     }
 }
 
+/// The client's request for the model definitions (id 4, empty).
+pub fn model_def_request() -> [u8; HEADER_LEN] {
+    [natnet::NAT_REQUEST_MODELDEF as u8, 0, 0, 0]
+}
+
 /// The client's keep-alive (id 10, empty).
 pub fn keepalive_request() -> [u8; HEADER_LEN] {
     natnet::command::keepalive_datagram()
@@ -228,6 +233,22 @@ impl Client {
         }
     }
 
+    /// The rigid bodies' (name, id) of a MODELDEF, if `d` is one.
+    pub fn model_def(&self, d: &[u8]) -> Option<Vec<(String, i32)>> {
+        match self.decoder.parse(d).ok()?.into_message() {
+            Message::ModelDef(m) => Some(
+                m.datasets
+                    .iter()
+                    .filter_map(|ds| match ds {
+                        DataSet::RigidBody(rb) => Some((rb.name.clone(), rb.id)),
+                        _ => None,
+                    })
+                    .collect(),
+            ),
+            _ => None,
+        }
+    }
+
     pub fn frame(&self, d: &[u8]) -> Result<Frame, NatNetError> {
         let f: FrameOfData = match self.decoder.parse(d)?.into_message() {
             Message::FrameOfData(f) => *f,
@@ -293,6 +314,10 @@ mod tests {
         };
         let d = server.frame(&frame).unwrap();
         let back = Client::new(UpAxis::Y).frame(&d).unwrap();
+        let names = [("epuck_0".to_string(), 1), ("box".to_string(), 101)];
+        let model = server.model_def(&names).unwrap();
+        assert_eq!(Client::new(UpAxis::Y).model_def(&model).unwrap(), names.to_vec());
+        assert_eq!(Client::new(UpAxis::Y).model_def(&d), None);
         assert_eq!((back.number, back.time_s, back.bodies.len()), (42, 1.25, 2));
         close(back.bodies[0].pose, frame.bodies[0].pose);
         assert!(back.bodies[0].tracked && !back.bodies[1].tracked);

@@ -39,6 +39,8 @@ pub const DEFAULT_NATNET_PORT: u16 = natnet::COMMAND_PORT;
 pub const DEFAULT_ROBOT_PORT: u16 = 11001;
 /// How long the virtual lab goes on once its last client has gone.
 const IDLE_END: Duration = Duration::from_secs(2);
+/// How often `--report` is rewritten while the lab runs.
+const REPORT_EVERY: Duration = Duration::from_millis(200);
 /// A robot client silent this long is dropped (the robot serves one client at a time).
 pub const IDLE_ROBOT: Duration = Duration::from_secs(3);
 
@@ -69,6 +71,8 @@ pub struct Report {
     pub latency_median_ms: f64,
     pub latency_p99_ms: f64,
     pub final_time_s: f64,
+    /// Each robot's wheel speeds now, steps/s (a robot keeps its last speeds).
+    pub speeds: Vec<[i16; 2]>,
 }
 
 struct Shared {
@@ -106,6 +110,7 @@ impl Shared {
             latency_median_ms: med,
             latency_p99_ms: p99,
             final_time_s: self.lab.time_s(),
+            speeds: self.lab.speeds().to_vec(),
         }
     }
 }
@@ -211,7 +216,7 @@ pub async fn run(scenario: Scenario, lab: Lab, opts: Options) -> Result<Report, 
         if done {
             break;
         }
-        if last_report.elapsed() >= Duration::from_secs(1) {
+        if last_report.elapsed() >= REPORT_EVERY {
             last_report = Instant::now();
             write_report(&opts, &g.report());
         }
