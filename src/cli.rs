@@ -304,7 +304,7 @@ pub enum Cmd {
         bus: Bus,
     },
     /// The lab, before every run: `pushswarm lab check --lab LAB.toml [--jog]`.
-    #[command(subcommand)]
+    #[command(subcommand, after_help = "Example:\n  pushswarm lab check --lab lab.toml --jog")]
     Lab(LabCmd),
     /// The e-stop: zero wheel speeds to every robot of a lab file, at once, each over a
     /// link of its own (no bridge, no router, no motion capture needed). An e-puck2

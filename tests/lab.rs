@@ -306,9 +306,10 @@ fn after_kill_9_of_a_whole_bridge_the_robots_drive_on_and_pushswarm_stop_zeroes_
     };
     let guardian = children(launcher.id()).into_iter().find(is_bridge).expect("the bridge's guardian");
     let link = children(guardian).into_iter().next().expect("the bridge's link process");
-    for pid in [guardian, link] {
-        assert!(Command::new("kill").args(["-KILL", &pid.to_string()]).status().unwrap().success());
-    }
+    // Both at once, the link process first (a guardian that died alone would have its
+    // link process stop the robots on the parent-death signal).
+    let status = Command::new("kill").args(["-KILL", &link.to_string(), &guardian.to_string()]).status().unwrap();
+    assert!(status.success());
     std::thread::sleep(std::time::Duration::from_millis(1000));
     let driving = speeds(&report);
     assert!(driving.iter().any(|s| s[0] != 0), "nothing stopped them, they drive on: {driving:?}");

@@ -5,6 +5,11 @@
 //!   sample natnetsdk 4.1.1, new-natnet-client 4.1.2) receive our rigid bodies with the
 //!   lab file's ids and the scenario's poses in Motive's Y-up axes; the robots face
 //!   ±90°, where a quaternion rounded past norm 1 crashes new-natnet-client;
+//! - libmotioncapture (PyPI `motioncapture` 1.1, the C++ client Crazyswarm2 uses)
+//!   receives them over multicast; over unicast it gets the handshake and no frames, as
+//!   against Motive 3.x: Motive sends unicast frames to the address the client's
+//!   CONNECT came from, and libmotioncapture 1.1 listens on the data port of another
+//!   socket (docs/lab.md, "NatNet as Motive sends it");
 //! - unifr-api-epuck 1.3.11 drives a virtual e-puck2: its speeds turn the plant's robot
 //!   (seen again through NatNet) and it reads the step counters and sensors.
 //!
@@ -169,6 +174,33 @@ fn pypi_natnet_clients_receive_our_rigid_bodies() {
 }
 
 #[test]
+fn libmotioncapture_receives_multicast_and_no_unicast_frames_as_against_motive() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mc = virtual_lab(tmp.path(), true);
+    let got = oracle("libmotioncapture_client.py", &[mc.lab.mocap.server.port().to_string(), "10".into()], &[]);
+    assert_eq!(got["frames"], 1, "{got}");
+    // Its bodies by MODELDEF name, in Motive's Y-up axes: (x, 0, −y), a turn about +Y.
+    let bodies: Vec<serde_json::Value> = got["bodies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|b| {
+            b["name"].as_str()?.strip_prefix("epuck_")?.parse::<i64>().ok().map(|i| {
+                let mut b = b.clone();
+                b["id"] = (i + 1).into();
+                b["tracked"] = true.into();
+                b
+            })
+        })
+        .collect();
+    check_bodies(&serde_json::json!({ "bodies": bodies }), "libmotioncapture (multicast)");
+    drop(mc);
+    let uni = virtual_lab(tmp.path(), false);
+    let got = oracle("libmotioncapture_client.py", &[uni.lab.mocap.server.port().to_string(), "3".into()], &[]);
+    assert_eq!((got["connected"].clone(), got["frames"].clone()), (true.into(), 0.into()), "{got}");
+}
+
+#[test]
 fn unifr_api_epuck_drives_a_virtual_robot_and_reads_its_sensors() {
     let tmp = tempfile::tempdir().unwrap();
     let vl = virtual_lab(tmp.path(), false);
@@ -181,7 +213,8 @@ fn unifr_api_epuck_drives_a_virtual_robot_and_reads_its_sensors() {
     let want = 212.0 * dt;
     assert!((dl - want).abs() < 0.1 * want + 10.0, "left steps {dl} in {dt} s, want ≈ {want}: {got}");
     assert!((dr + want).abs() < 0.1 * want + 10.0, "right steps {dr}: {got}");
-    assert_eq!(got["battery"], 3500, "{got}");
+    let full = bridge::epuck2::Sensors::battery_raw_of(simulator::virtual_lab::FULL_BATTERY_V);
+    assert_eq!(got["battery"], full, "{got}");
     assert_eq!(got["tof"], 2000, "{got}");
     assert_eq!(got["prox"], serde_json::json!([12, 12, 12, 12, 12, 12, 12, 12]), "{got}");
     // The plant's robot turned, as NatNet shows it again (natnet 0.3.0): left wheel

@@ -33,8 +33,8 @@ use std::collections::VecDeque;
 
 /// How much the virtual lab is like a real one: the motion capture's rate and flaws and
 /// the robots' WiFi. The defaults are a good lab: Motive at its default 120 Hz with a
-/// jitter of the order OptiTrack quotes for a calibrated room (0.2 mm), no lost frames,
-/// a perfect WiFi; the flaws are for rehearsing a bad day.
+/// sub-millimetre jitter (0.2 mm, 1 mrad: a guess at a calibrated room, not a
+/// measurement), no lost frames, a perfect WiFi; the flaws are for rehearsing a bad day.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Realism {
     /// NatNet frames per second (Motive: 30–360 and more; 120 by default).

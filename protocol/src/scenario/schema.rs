@@ -45,6 +45,8 @@ pub struct TimeSpec {
     /// s (at most [`MAX_WAIT_S`]).
     pub lockstep_timeout_s: f64,
     /// A robot with no command fresher than this holds still, s (at most [`MAX_WAIT_S`]).
+    /// In a lab it is also the grace after the coordinator goes: every robot stops at
+    /// once, and the run ends as failed when no summary has come within it.
     pub watchdog_s: f64,
 }
 
