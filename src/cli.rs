@@ -80,6 +80,10 @@ pub struct VirtualLabArgs {
     /// Virtual lab: robot ROBOT's battery reads VOLTS (default 4.1 V); repeat per robot.
     #[arg(long, value_name = "ROBOT=VOLTS", value_parser = parse_battery)]
     pub battery: Vec<(u32, f64)>,
+    /// Virtual lab: its NatNet command port [default: 1510, as Motive; `run`: a free
+    /// port]; with the simulator's --lab, in place of the lab file's port.
+    #[arg(long, value_name = "PORT")]
+    pub natnet_port: Option<u16>,
 }
 
 fn parse_battery(s: &str) -> Result<(u32, f64), String> {
@@ -258,10 +262,6 @@ pub enum Cmd {
         /// --natnet-port, robot i on port 11001 + i).
         #[arg(long, requires = "virtual_lab", value_name = "FILE")]
         lab: Option<PathBuf>,
-        /// Virtual lab: the NatNet command port (Motive's 1510 by default; with --lab, in
-        /// place of the lab file's port).
-        #[arg(long, requires = "virtual_lab", value_name = "PORT")]
-        natnet_port: Option<u16>,
         #[command(flatten)]
         realism: VirtualLabArgs,
         /// Virtual lab: write what it measured (frames, commands, the NatNet frame →

@@ -159,6 +159,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             lab,
             virtual_lab,
             realism: realism.realism(),
+            natnet_port: realism.natnet_port,
             foxglove,
         }),
         Cmd::Demo { out, in_process } => {
@@ -191,7 +192,8 @@ fn dispatch(cmd: Cmd) -> ExitCode {
                 }
             })
         }
-        Cmd::Simulator { scenario, virtual_lab: true, lab, natnet_port, realism, report, for_s, .. } => {
+        Cmd::Simulator { scenario, virtual_lab: true, lab, realism, report, for_s, .. } => {
+            let natnet_port = realism.natnet_port;
             match load(&scenario.scenario, scenario.seed) {
                 Ok(sc) => {
                     tracing::info!("virtual lab: starting (pid {})", std::process::id());

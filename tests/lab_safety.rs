@@ -130,7 +130,8 @@ struct Rig {
     last_cmd: Arc<Mutex<Instant>>,
     bridge: tokio::process::Child,
     acker: tokio::task::JoinHandle<()>,
-    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    /// The coordinator's liveliness token, then the two agents'.
+    tokens: Vec<zenoh::liveliness::LivelinessToken>,
     _frames: zenoh::pubsub::Subscriber<()>,
     _session: zenoh::Session,
     _router: zenoh::Session,
@@ -276,7 +277,7 @@ async fn rig() -> Rig {
         last_cmd,
         bridge,
         acker,
-        _tokens: tokens,
+        tokens,
         _frames,
         _session: s,
         _router,
@@ -401,4 +402,25 @@ async fn the_guardian_stops_every_robot_when_the_link_process_is_killed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_guardian_stops_every_robot_when_the_link_process_is_stopped() {
     guardian_stops_the_robots("-STOP").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn losing_the_coordinator_stops_every_robot_at_once() {
+    let mut rig = rig().await;
+    wait_moving(rig.log0.clone(), "wifi, start").await;
+    wait_moving(rig.log1.clone(), "serial, start").await;
+    // The coordinator's token goes (its process died); the agents would keep commanding.
+    let t = Instant::now();
+    drop(rig.tokens.remove(0));
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    for (log, what) in [(&rig.log0, "wifi"), (&rig.log1, "serial")] {
+        let after = stopped_after(log, t).unwrap_or_else(|| panic!("coordinator lost, {what}: no zero speeds"));
+        eprintln!("coordinator lost, {what}: zero speeds {:.0} ms after", after * 1e3);
+        // watchdog_s = 0.25 is the most it may take; it takes the bridge's pacing.
+        assert!(after <= SLACK_S, "coordinator lost, {what}: {after:.3} s");
+    }
+    // The run ends as failed after watchdog_s without a summary: the bridge exits.
+    let status =
+        tokio::time::timeout(Duration::from_secs(10), rig.bridge.wait()).await.expect("the bridge exits").unwrap();
+    assert!(!status.success(), "{status}");
 }

@@ -159,6 +159,8 @@ pub struct Bridge {
     /// World frame seq → the mocap frame it came from (the newest few).
     mocap_of_seq: VecDeque<(u64, i32)>,
     seq: u64,
+    /// The tick slot the next world frame is due in (after the start).
+    next_slot: u64,
     started_at: Option<f64>,
     coordinator_up: bool,
     coordinator_lost_at: Option<f64>,
@@ -221,6 +223,7 @@ impl Bridge {
             last_mocap_at: None,
             mocap_of_seq: VecDeque::with_capacity(256),
             seq: 0,
+            next_slot: 0,
             started_at: None,
             coordinator_up: false,
             coordinator_lost_at: None,
@@ -285,7 +288,7 @@ impl Bridge {
     /// When the next world frame is due (wall time, s): the run's start, then every
     /// `time.tick_s`; `None` before the start.
     pub fn next_frame_at(&self) -> Option<f64> {
-        self.started_at.map(|t| t + self.seq as f64 * self.tick_s)
+        self.started_at.map(|t| t + self.next_slot as f64 * self.tick_s)
     }
 
     /// The world frame of now from the newest poses, once the run has started and every
@@ -333,10 +336,11 @@ impl Bridge {
             }
             self.mocap_of_seq.push_back((self.seq, n));
         }
-        // The next frame is due a tick after this one's slot; a late frame does not
-        // make the next ones come in a burst.
-        let slot = ((now - start) / self.tick_s).floor().max(self.seq as f64) as u64;
-        self.seq = slot + 1;
+        // Frames are numbered in order; the next is due a tick after this one's slot, so
+        // a late frame does not make the next ones come in a burst.
+        self.seq += 1;
+        let slot = ((now - start) / self.tick_s).floor().max(self.next_slot as f64) as u64;
+        self.next_slot = slot + 1;
         Some(frame)
     }
 

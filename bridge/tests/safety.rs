@@ -309,6 +309,8 @@ fn a_late_world_frame_does_not_bring_a_burst() {
     assert_eq!(f.seq, 1);
     let next = b.next_frame_at().unwrap();
     assert!((next - 0.35).abs() < 1e-9, "next frame due at {next}");
+    // Numbered in order all the same.
+    assert_eq!(b.frame(0.35).unwrap().seq, 2);
 }
 
 #[test]

@@ -63,6 +63,8 @@ pub struct RunOptions {
     /// How much the virtual lab is like a real one (its motion-capture rate and flaws,
     /// the WiFi, the batteries).
     pub realism: simulator::virtual_lab::Realism,
+    /// The virtual lab's NatNet command port (default: a free one).
+    pub natnet_port: Option<u16>,
     /// Serve a live Foxglove view of the run on this `host:port` (e.g. 127.0.0.1:8765).
     pub foxglove: Option<String>,
 }

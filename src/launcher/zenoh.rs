@@ -81,9 +81,9 @@ impl Plant {
             return Ok(Plant::Lab(l.clone()));
         }
         if !opts.virtual_lab {
-            if opts.realism != simulator::virtual_lab::Realism::default() {
+            if opts.realism != simulator::virtual_lab::Realism::default() || opts.natnet_port.is_some() {
                 return Err(LaunchError::Input(
-                    "--mocap-*, --wifi-* and --battery shape the virtual lab: add --virtual-lab".into(),
+                    "--mocap-*, --wifi-*, --battery and --natnet-port shape the virtual lab: add --virtual-lab".into(),
                 ));
             }
             return Ok(Plant::Simulator);
@@ -91,7 +91,8 @@ impl Plant {
         opts.realism.check().map_err(|e| LaunchError::Input(format!("virtual lab: {e}")))?;
         // Free loopback ports: one UDP for NatNet, one TCP per robot.
         let mut lab = bridge::Lab::loopback(sc, 0);
-        let udp = std::net::UdpSocket::bind("127.0.0.1:0").map_err(other("cannot find a free port"))?;
+        let udp = std::net::UdpSocket::bind(("127.0.0.1", opts.natnet_port.unwrap_or(0)))
+            .map_err(other("cannot bind the virtual lab's NatNet port"))?;
         lab.mocap.server = udp.local_addr().map_err(other("cannot find a free port"))?;
         let mut held = Vec::new();
         for r in &mut lab.robots {

@@ -157,9 +157,19 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     let stats = {
         let g = lock(&shared);
         let stops = g.core.stops().clone();
+        let batteries: Vec<String> = g
+            .states
+            .iter()
+            .enumerate()
+            .filter_map(|(r, st)| {
+                let mv = st.battery_mv.load(std::sync::atomic::Ordering::Relaxed);
+                (mv > 0).then(|| format!("{r}: {:.2} V", f64::from(mv) / 1000.0))
+            })
+            .collect();
         eprintln!(
-            "bridge: {} motion-capture frames, {sent} robot packets, safety stops {stops:?}",
-            g.core.mocap_frames()
+            "bridge: {} motion-capture frames, {sent} robot packets, safety stops {stops:?}, batteries [{}]",
+            g.core.mocap_frames(),
+            batteries.join(", ")
         );
         g.core.stats(g.now())
     };
