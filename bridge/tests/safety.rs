@@ -78,6 +78,9 @@ fn command(keys: &Keys, robot: u32, seq: u64, w: f64) -> (String, Vec<u8>) {
     (keys.cmd(robot), encode(&c))
 }
 
+/// Each instant's stops of both robots.
+type Trace = Vec<(f64, [Option<Stop>; 2])>;
+
 /// Runs motion-capture frames every 10 ms (ticks × 10 ms) and both agents' commands
 /// with each world frame (every 50 ms) while `commanding(t)`; returns each instant's
 /// stops and the time of the last command.
@@ -88,7 +91,7 @@ fn drive(
     tracked: impl Fn(f64) -> [bool; 2],
     mocap_on: impl Fn(f64) -> bool,
     commanding: impl Fn(f64) -> bool,
-) -> (Vec<(f64, [Option<Stop>; 2])>, f64) {
+) -> (Trace, f64) {
     let mut out = Vec::new();
     let mut last_cmd = 0.0;
     for k in ticks {

@@ -184,7 +184,7 @@ impl VirtualLab {
             commands: 0,
             bad_packets: 0,
             dropped_frames: 0,
-            rng: ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x7669_7274_6c61_62),
+            rng: ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x0076_6972_746c_6162),
             realism,
             seen,
             seen_at: 0.0,
