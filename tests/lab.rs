@@ -104,7 +104,7 @@ fn the_swarm_succeeds_over_a_lossy_wifi_at_240_hz() {
 }
 
 #[test]
-#[ignore = "six real-time runs (about 2 min): cargo test --release --test lab -- --ignored"]
+#[ignore = "six real-time runs (about 5 min): cargo test --release --test lab -- --ignored"]
 fn both_lab_scenarios_succeed_at_60_120_and_360_hz() {
     for hz in ["60", "120", "360"] {
         virtual_lab_run("scenarios/lab/ch4-real-short.toml", &["--mocap-hz", hz]);
