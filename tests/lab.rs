@@ -382,3 +382,22 @@ fn a_robot_whose_battery_reads_low_is_stopped_and_the_verdict_names_it() {
     assert_eq!(sim["battery_low"][0]["robot"], 1, "{sim}");
     assert!(sim["safety_stops"]["battery_low"].as_u64() >= Some(1), "{sim}");
 }
+
+#[test]
+fn a_motion_capture_that_never_answers_is_named_within_10_s() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = tmp.path().join("three.toml");
+    std::fs::write(&scenario, THREE).unwrap();
+    let (mut lab, _) = loopback_lab(tmp.path(), &scenario);
+    // A UDP port that takes every datagram and answers none (Motive not streaming).
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    lab.mocap.server = silent.local_addr().unwrap();
+    let lab_path = tmp.path().join("silent.toml");
+    std::fs::write(&lab_path, lab.to_toml()).unwrap();
+    let t0 = std::time::Instant::now();
+    let (status, text) = run(&["--lab", lab_path.to_str().unwrap()], &scenario, &tmp.path().join("run"));
+    let took = t0.elapsed().as_secs_f64();
+    assert!(!status.success(), "{text}");
+    assert!(text.contains("has not answered in 10 s (no SERVERINFO, no frame)"), "{text}");
+    assert!(took < 20.0, "it took {took:.1} s to say so");
+}

@@ -30,6 +30,9 @@ use tokio::sync::{watch, Notify};
 use zenoh::Session;
 
 pub const SAFETY_PERIOD: Duration = Duration::from_millis(20);
+/// A motion capture that has not answered at all (no SERVERINFO, no frame) by then ends
+/// the start-up with a reason, instead of waiting out [`STARTUP_PATIENCE`].
+pub const MOCAP_PATIENCE: Duration = Duration::from_secs(10);
 
 #[derive(Debug, Clone, Default)]
 pub struct Options {
@@ -50,6 +53,8 @@ struct Shared {
     frame_pub: Option<Arc<zenoh::pubsub::Publisher<'static>>>,
     /// The NatNet command socket and the server, for the DISCONNECT at the end.
     natnet: Option<(Arc<UdpSocket>, std::net::SocketAddr)>,
+    /// The motion capture has answered (SERVERINFO or a frame).
+    natnet_answered: bool,
 }
 
 impl Shared {
@@ -136,6 +141,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
         stamp: opts.stamp_frames,
         frame_pub: None,
         natnet: None,
+        natnet_answered: false,
     }));
     let result = serve(&s, &keys, &scenario, &lab, shared.clone()).await;
     // Whatever ended the run: every robot stopped, the stop sent, the links closed.
@@ -240,10 +246,24 @@ async fn serve(
     let ctrl_c = super::stop_signal();
     tokio::pin!(ctrl_c);
 
-    let deadline = Instant::now() + STARTUP_PATIENCE;
+    let started_up = Instant::now();
+    let deadline = started_up + STARTUP_PATIENCE;
     let mut told = Instant::now();
     loop {
-        let ready = { lock(&shared).core.ready() };
+        let (ready, answered) = {
+            let g = lock(&shared);
+            (g.core.ready(), g.natnet_answered)
+        };
+        if !answered && started_up.elapsed() >= MOCAP_PATIENCE {
+            return Err(format!(
+                "the motion capture at {} has not answered in {:.0} s (no SERVERINFO, no frame): is Motive \
+                 streaming (Broadcast Frame Data on), is mocap.server its address and command port, is \
+                 mocap.local this host's address toward it, does a firewall drop UDP?",
+                lab.mocap.server,
+                MOCAP_PATIENCE.as_secs_f64()
+            )
+            .into());
+        }
         match ready {
             Ok(()) => break,
             Err(missing) if Instant::now() >= deadline => return Err(format!("start-up: {missing}").into()),
@@ -377,6 +397,7 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
             Some(natnet::NAT_SERVERINFO) => {
                 if let Some(info) = client.server_info(d) {
                     connected = true;
+                    lock(&shared).natnet_answered = true;
                     if info.protocol_version.major != 4 || info.protocol_version.minor != 1 {
                         tracing::error!(
                             "the motion capture streams NatNet {:?}; the bridge decodes 4.1: set Motive's bitstream to 4.1",
@@ -390,6 +411,7 @@ async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -
                     last_frame = Instant::now();
                     connected = true;
                     let mut g = lock(&shared);
+                    g.natnet_answered = true;
                     let now = g.now();
                     g.core.on_mocap(&f, now);
                     if !g.core.started() {
