@@ -379,7 +379,7 @@ pub fn stop(lab: &bridge::Lab, patience: std::time::Duration) -> ExitCode {
     let mut all = true;
     for (robot, r) in &results {
         match r {
-            Ok(t) => println!("robot {robot}: stopped (acknowledged in {:.0} ms)", t.as_secs_f64() * 1e3),
+            Ok((_, t)) => println!("robot {robot}: stopped (acknowledged in {:.0} ms)", t.as_secs_f64() * 1e3),
             Err(e) => {
                 all = false;
                 println!("robot {robot}: NOT STOPPED: {e}");

@@ -70,25 +70,10 @@ impl MocapWatch {
         let m = lab.mocap.clone();
         let cmd = std::net::UdpSocket::bind((m.local, 0)).map_err(|e| format!("NatNet socket on {}: {e}", m.local))?;
         cmd.set_read_timeout(Some(Duration::from_millis(20))).map_err(|e| e.to_string())?;
-        let data = match m.multicast {
-            Some(std::net::SocketAddr::V4(g)) => {
-                let s = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, Some(socket2::Protocol::UDP))
-                    .map_err(|e| e.to_string())?;
-                s.set_reuse_address(true).map_err(|e| e.to_string())?;
-                s.bind(&std::net::SocketAddr::from(([0, 0, 0, 0], g.port())).into())
-                    .map_err(|e| format!("NatNet multicast {g}: {e}"))?;
-                let iface = match m.local {
-                    std::net::IpAddr::V4(ip) => ip,
-                    _ => std::net::Ipv4Addr::UNSPECIFIED,
-                };
-                s.join_multicast_v4(g.ip(), &iface).map_err(|e| format!("joining {g}: {e}"))?;
-                let s: std::net::UdpSocket = s.into();
-                s.set_read_timeout(Some(Duration::from_millis(20))).map_err(|e| e.to_string())?;
-                Some(s)
-            }
-            Some(g) => return Err(format!("NatNet multicast {g}: IPv4 groups only")),
-            None => None,
-        };
+        let data = crate::roles::natnet_group_socket(&m)?;
+        if let Some(d) = &data {
+            d.set_read_timeout(Some(Duration::from_millis(20))).map_err(|e| e.to_string())?;
+        }
         let shared: Arc<Mutex<Watch>> = Default::default();
         let stop = Arc::new(AtomicBool::new(false));
         let (w, st) = (shared.clone(), stop.clone());
@@ -191,7 +176,7 @@ pub struct RobotCheck {
     pub robot: u32,
     pub body: i32,
     pub link: String,
-    pub answer: Result<(Reading, Duration), String>,
+    pub answer: crate::roles::direct::Answer,
     pub jog: Option<Jog>,
 }
 
@@ -345,20 +330,8 @@ pub fn run(lab: &Lab, jog: bool) -> Result<Check, String> {
     let watch = MocapWatch::start(lab)?;
     let t0 = Instant::now();
     // Each robot's link, all at once while the stream is listened to.
-    let answers: Vec<_> = lab
-        .robots
-        .iter()
-        .cloned()
-        .map(|r| {
-            std::thread::spawn(move || {
-                let t = Instant::now();
-                DirectLink::open(&r, Duration::from_secs(2))
-                    .and_then(|mut l| l.stop(Duration::from_secs(1)))
-                    .map(|reading| (reading, t.elapsed()))
-            })
-        })
-        .collect();
-    let answers: Vec<_> = answers.into_iter().map(|h| h.join().unwrap_or(Err("panicked".into()))).collect();
+    let answers: Vec<_> =
+        crate::roles::direct::stop_all(lab, Duration::from_secs(2)).into_iter().map(|(_, a)| a).collect();
     std::thread::sleep(LISTEN.saturating_sub(t0.elapsed()));
     let mut robots: Vec<RobotCheck> = lab
         .robots

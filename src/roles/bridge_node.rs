@@ -333,33 +333,18 @@ async fn serve(
     }
 }
 
-/// The NatNet client: connects, keeps alive, decodes frames into the core, publishes
-/// the world frames it returns.
+/// The NatNet client: connects, keeps alive, decodes frames into the core (the safety
+/// loop publishes world frames at the tick).
 async fn mocap_client(lab: Lab, shared: Arc<Mutex<Shared>>, wake: Arc<Notify>) -> Result<(), String> {
     let m = &lab.mocap;
     let cmd = UdpSocket::bind((m.local, 0)).await.map_err(|e| format!("NatNet socket on {}: {e}", m.local))?;
     let cmd = Arc::new(cmd);
     lock(&shared).natnet = Some((cmd.clone(), m.server));
-    let data = match m.multicast {
-        Some(std::net::SocketAddr::V4(g)) => {
-            // Shared with any other NatNet client on this host (Motive's own PC).
-            let bind = || -> std::io::Result<UdpSocket> {
-                let sock =
-                    socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, Some(socket2::Protocol::UDP))?;
-                sock.set_reuse_address(true)?;
-                sock.bind(&std::net::SocketAddr::from(([0, 0, 0, 0], g.port())).into())?;
-                sock.set_nonblocking(true)?;
-                UdpSocket::from_std(sock.into())
-            };
-            let s = bind().map_err(|e| format!("NatNet multicast {g}: {e}"))?;
-            let iface = match m.local {
-                std::net::IpAddr::V4(ip) => ip,
-                _ => std::net::Ipv4Addr::UNSPECIFIED,
-            };
-            s.join_multicast_v4(*g.ip(), iface).map_err(|e| format!("joining {g}: {e}"))?;
-            Some(s)
+    let data = match super::natnet_group_socket(m)? {
+        Some(s) => {
+            s.set_nonblocking(true).map_err(|e| format!("NatNet multicast: {e}"))?;
+            Some(UdpSocket::from_std(s).map_err(|e| format!("NatNet multicast: {e}"))?)
         }
-        Some(g) => return Err(format!("NatNet multicast {g}: IPv4 groups only")),
         None => None,
     };
     let client = Client::new(m.up_axis);

@@ -134,9 +134,12 @@ impl Reading {
     }
 }
 
-/// Zero speeds to every robot of `lab`, each over its own link, all at once; each
-/// robot's result (how long it took to acknowledge, or why it did not).
-pub fn stop_all(lab: &Lab, patience: Duration) -> Vec<(u32, Result<Duration, String>)> {
+/// A robot's answer to a direct exchange and how long it took, or why it gave none.
+pub type Answer = Result<(Reading, Duration), String>;
+
+/// Zero speeds to every robot of `lab`, each over its own link, all at once, in the lab
+/// file's order; each robot's answer and how long it took, or why it did not answer.
+pub fn stop_all(lab: &Lab, patience: Duration) -> Vec<(u32, Answer)> {
     let handles: Vec<_> = lab
         .robots
         .iter()
@@ -148,7 +151,7 @@ pub fn stop_all(lab: &Lab, patience: Duration) -> Vec<(u32, Result<Duration, Str
                     let left = patience.saturating_sub(t0.elapsed()).max(Duration::from_millis(50));
                     l.stop(left)
                 });
-                (r.id, res.map(|_| t0.elapsed()))
+                (r.id, res.map(|reading| (reading, t0.elapsed())))
             })
         })
         .collect();

@@ -81,3 +81,29 @@ impl RateLimitedLog {
         }
     }
 }
+
+/// The socket a NatNet client reads a multicast stream on (`mocap.multicast`), joined to
+/// the group on `mocap.local`'s interface; `None` for a unicast lab (frames come on the
+/// command socket). Bound to the group's port on every address with SO_REUSEADDR, so
+/// that other NatNet clients on the host (Motive's own PC) can share it. Blocking; the
+/// bridge makes it non-blocking for tokio, `lab check` reads it with a timeout.
+pub fn natnet_group_socket(m: &bridge::lab::MocapSpec) -> Result<Option<std::net::UdpSocket>, String> {
+    let g = match m.multicast {
+        Some(std::net::SocketAddr::V4(g)) => g,
+        Some(g) => return Err(format!("NatNet multicast {g}: IPv4 groups only")),
+        None => return Ok(None),
+    };
+    let bind = || -> std::io::Result<std::net::UdpSocket> {
+        let sock = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, Some(socket2::Protocol::UDP))?;
+        sock.set_reuse_address(true)?;
+        sock.bind(&std::net::SocketAddr::from(([0, 0, 0, 0], g.port())).into())?;
+        Ok(sock.into())
+    };
+    let s = bind().map_err(|e| format!("NatNet multicast {g}: {e}"))?;
+    let iface = match m.local {
+        std::net::IpAddr::V4(ip) => ip,
+        _ => std::net::Ipv4Addr::UNSPECIFIED,
+    };
+    s.join_multicast_v4(g.ip(), &iface).map_err(|e| format!("joining {g}: {e}"))?;
+    Ok(Some(s))
+}
