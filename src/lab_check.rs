@@ -9,7 +9,7 @@
 //!
 //! Blocking sockets (std), as [`crate::roles::direct`]: nothing here needs a runtime.
 
-use crate::roles::direct::{DirectLink, Reading};
+use crate::roles::direct::DirectLink;
 use bridge::lab::Lab;
 use bridge::natnet::{self, Client};
 use protocol::Pose2;
