@@ -97,6 +97,7 @@ pub fn placed_outline(o: &ObjectSpec) -> Vec<P2> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use schema::{MAX_OBSTACLES, MAX_POLYGON_POINTS};
 
     const GOOD: &str = r#"
 name = "t"
@@ -185,6 +186,28 @@ goal = [-0.5, 0.5, 1.0]
         assert_eq!(e.field, "robots[0].goal");
         let too_many = src.replace("count = 12", "count = 5000");
         assert_eq!(err(&too_many).field, "swarm.count");
+    }
+
+    /// Every list is bounded, with the field and the line of the entry past the bound.
+    #[test]
+    fn lists_are_bounded_with_named_errors() {
+        let circle = |i: usize| {
+            format!("[[obstacles]]\nkind = \"circle\"\ncenter = [{}, 0.9]\nradius = 0.001\n", -0.99 + 0.0035 * i as f64)
+        };
+        let many: String = (0..=MAX_OBSTACLES).map(circle).collect();
+        let e = err(&format!("{GOOD}{many}"));
+        assert_eq!(e.field, format!("obstacles[{MAX_OBSTACLES}]"), "{e}");
+        assert!(e.line.is_some() && e.message.contains("at most 500 obstacles"), "{e}");
+        let points: Vec<String> = (0..=MAX_POLYGON_POINTS)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / (MAX_POLYGON_POINTS + 1) as f64;
+                format!("[{:.4}, {:.4}]", 0.8 + 0.1 * a.cos(), 0.8 + 0.1 * a.sin())
+            })
+            .collect();
+        let poly = format!("[[obstacles]]\nkind = \"polygon\"\npoints = [{}]\n", points.join(", "));
+        let e = err(&format!("{GOOD}{poly}"));
+        assert_eq!(e.field, "obstacles[0].points", "{e}");
+        assert!(e.message.contains("at most 256 entries, got 257"), "{e}");
     }
 
     #[test]

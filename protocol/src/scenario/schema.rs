@@ -20,6 +20,15 @@ pub const MAX_WAIT_S: f64 = 3_600.0;
 pub const MAX_TICKS: u64 = 86_400_000;
 /// The most robots in a scenario (the plant steps 1000 robots in about 10 ms).
 pub const MAX_ROBOTS: u32 = 1_000;
+/// The most objects in a scenario.
+pub const MAX_OBJECTS: usize = 100;
+/// The most obstacles in a scenario.
+pub const MAX_OBSTACLES: usize = 500;
+/// The most points of one polygon (an obstacle's or an object's), and the most sides or
+/// petals of a regular polygon or a flower.
+pub const MAX_POLYGON_POINTS: usize = 256;
+/// The most targets of a swarm task (each is in the task message of every tick).
+pub const MAX_TARGETS: usize = 500;
 /// The largest coordinate or size anywhere in a scenario, m.
 pub const MAX_COORD_M: f64 = 1_000.0;
 /// The largest value of any other positive or non-negative number of a scenario (a size,

@@ -21,6 +21,14 @@ use toml::Spanned;
 
 pub(super) type Result<T> = std::result::Result<T, ScenarioError>;
 
+/// A list of `len` entries holds at most `max`.
+pub(super) fn at_most(cx: &Ctx, span: &Range<usize>, field: &str, len: usize, max: usize) -> Result<()> {
+    if len > max {
+        return cx.err(Some(span.clone()), field, format!("at most {max} entries, got {len}"));
+    }
+    Ok(())
+}
+
 pub(super) fn positive(cx: &Ctx, span: &Range<usize>, field: &str, v: f64) -> Result<()> {
     if v > MAX_MAGNITUDE {
         return cx.err(Some(span.clone()), field, format!("must be at most {MAX_MAGNITUDE:e}, got {v}"));

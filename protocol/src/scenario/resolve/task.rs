@@ -1,7 +1,7 @@
 //! What a run is asked to do and how: the task (its targets checked against the world),
 //! the controllers' parameters and the motion capture's noise.
 
-use super::{non_negative, positive, split, Result, World};
+use super::{at_most, non_negative, positive, split, Result, World};
 use crate::scenario::raw::RawTask;
 use crate::scenario::schema::*;
 use crate::scenario::source::Ctx;
@@ -52,6 +52,7 @@ pub(super) fn task(cx: &Ctx, raw: Spanned<RawTask>, w: &World) -> Result<TaskSpe
             if targets.is_empty() {
                 return cx.err(Some(tsp), "task.targets", "a swarm task needs at least one target");
             }
+            at_most(cx, &tsp, "task.targets", targets.len(), MAX_TARGETS)?;
             let Some(o) = objects.get(*object as usize) else {
                 return cx.err(
                     Some(tsp),

@@ -1,7 +1,7 @@
 //! What a run is made of: timing, arena, robot model, obstacles, objects, the robots
 //! (listed or a seeded swarm) and their layout.
 
-use super::{non_negative, pose3, positive, split, within, Result, World};
+use super::{at_most, non_negative, pose3, positive, split, within, Result, World};
 use crate::scenario::placed_outline;
 use crate::scenario::raw::{RawRobot, RawSwarm};
 use crate::scenario::schema::*;
@@ -119,6 +119,9 @@ pub(super) fn obstacles(cx: &Ctx, raw: Vec<Spanned<Obstacle>>) -> Result<(Vec<Ob
         let sp = o.span();
         let o = o.into_inner();
         let f = format!("obstacles[{i}]");
+        if i >= MAX_OBSTACLES {
+            return cx.err(Some(sp), f, format!("at most {MAX_OBSTACLES} obstacles"));
+        }
         match &o {
             Obstacle::Circle { radius, .. } => positive(cx, &sp, &format!("{f}.radius"), *radius)?,
             Obstacle::Box { size, .. } => {
@@ -126,6 +129,7 @@ pub(super) fn obstacles(cx: &Ctx, raw: Vec<Spanned<Obstacle>>) -> Result<(Vec<Ob
                 positive(cx, &sp, &format!("{f}.size[1]"), size[1])?;
             }
             Obstacle::Polygon { points } => {
+                at_most(cx, &sp, &format!("{f}.points"), points.len(), MAX_POLYGON_POINTS)?;
                 if points.len() < 3 || geo::signed_area(points).abs() < 1e-12 {
                     return cx.err(
                         Some(sp),
@@ -150,6 +154,16 @@ pub(super) fn objects(cx: &Ctx, raw: Vec<Spanned<ObjectSpec>>) -> Result<(Vec<Ob
         let sp = o.span();
         let o = o.into_inner();
         let f = format!("objects[{i}]");
+        if i >= MAX_OBJECTS {
+            return cx.err(Some(sp), f, format!("at most {MAX_OBJECTS} objects"));
+        }
+        let parts = match &o.shape {
+            Shape::Polygon { points } => points.len(),
+            Shape::RegularPolygon { sides, .. } => *sides as usize,
+            Shape::Flower { petals, .. } => *petals as usize,
+            _ => 0,
+        };
+        at_most(cx, &sp, &format!("{f}.shape"), parts, MAX_POLYGON_POINTS)?;
         positive(cx, &sp, &format!("{f}.mass"), o.mass)?;
         positive(cx, &sp, &format!("{f}.height"), o.height)?;
         non_negative(cx, &sp, &format!("{f}.floor_friction"), o.floor_friction)?;
@@ -194,6 +208,9 @@ pub(super) fn robots(
     for (i, r) in listed.into_iter().enumerate() {
         let sp = r.span();
         let r = r.into_inner();
+        if i >= MAX_ROBOTS as usize {
+            return cx.err(Some(sp), format!("robots[{i}]"), format!("at most {MAX_ROBOTS} robots"));
+        }
         let pose = pose3(cx, &sp, &format!("robots[{i}].pose"), &r.pose)?;
         let goal = match &r.goal {
             None => None,
@@ -217,8 +234,12 @@ pub(super) fn robots(
                 "must be [x_min, x_max, y_min, y_max] of finite numbers with min < max",
             );
         }
-        if sw.count > MAX_ROBOTS {
-            return cx.err(Some(sp), "swarm.count", format!("at most {MAX_ROBOTS} robots, got {}", sw.count));
+        if sw.count as usize + robots.len() > MAX_ROBOTS as usize {
+            return cx.err(
+                Some(sp),
+                "swarm.count",
+                format!("at most {MAX_ROBOTS} robots in all, got {} listed and {} more", robots.len(), sw.count),
+            );
         }
         if let Some(s) = sw.min_spacing_m {
             within(cx, &sp, "swarm.min_spacing_m", s, 0.0, MAX_COORD_M)?;
