@@ -43,8 +43,12 @@ pub struct Bus {
     pub connect: Vec<String>,
     /// Zenoh JSON5 config file (TLS, access control, ...); the endpoints above are
     /// applied on top. See docs/lab.md.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "pki")]
     pub zenoh_config: Option<PathBuf>,
+    /// The lab's PKI (`pushswarm certs`): this role joins over TLS with its own
+    /// certificate (DIR/<role>.json5).
+    #[arg(long, value_name = "DIR")]
+    pub pki: Option<PathBuf>,
     /// Real-time clock (a lab) instead of lockstep (every tick waits for every command).
     #[arg(long)]
     pub realtime: bool,
@@ -173,8 +177,16 @@ pub enum Cmd {
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
         /// Zenoh JSON5 config file for the router and every role (TLS, access control).
-        #[arg(long, value_name = "FILE")]
+        #[arg(long, value_name = "FILE", conflicts_with = "pki")]
         zenoh_config: Option<PathBuf>,
+        /// The lab's PKI (`pushswarm certs`): the router and every role over TLS, each
+        /// with its own certificate; the router listens on tls/127.0.0.1 (or --listen).
+        #[arg(long, value_name = "DIR")]
+        pki: Option<PathBuf>,
+        /// Allow --listen on an address other hosts reach without --pki: anyone on that
+        /// network can then read the run, and join it with the run's key.
+        #[arg(long)]
+        insecure: bool,
         /// The run's name, the `<run>` of its keys (default: the scenario's name, this
         /// process's id and the time); an agent restarted by hand joins with it.
         #[arg(long, value_name = "NAME")]
@@ -279,8 +291,11 @@ pub enum Cmd {
         #[arg(long, value_name = "ENDPOINT")]
         connect: Vec<String>,
         /// Zenoh JSON5 config file (TLS, access control).
-        #[arg(long, value_name = "FILE")]
+        #[arg(long, value_name = "FILE", conflicts_with = "pki")]
         zenoh_config: Option<PathBuf>,
+        /// The lab's PKI (`pushswarm certs`): joins with the simulator's certificate.
+        #[arg(long, value_name = "DIR")]
+        pki: Option<PathBuf>,
         /// Real-time clock instead of lockstep.
         #[arg(long)]
         realtime: bool,
@@ -331,15 +346,50 @@ pub enum Cmd {
         bus: Bus,
     },
     /// A standalone Zenoh router for lab set-ups (roles on several hosts). Ctrl-C stops it.
-    #[command(after_help = "Example:
-  pushswarm router --listen tcp/0.0.0.0:7447")]
+    #[command(after_help = "Examples:
+  pushswarm router --pki lab-pki --listen tls/0.0.0.0:7447
+  pushswarm router --pki lab-pki --listen tls/127.0.0.1:7447 --connect tls/10.0.0.1:7447   # a robot host's")]
     Router {
         /// Endpoint(s) to listen on; repeat for several.
         #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT, value_name = "ENDPOINT")]
         listen: Vec<String>,
+        /// Other routers to join (a robot host's router joined to the lab PC's); repeat
+        /// for several.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
         /// Zenoh JSON5 config file (TLS, access control).
-        #[arg(long, value_name = "FILE")]
+        #[arg(long, value_name = "FILE", conflicts_with = "pki")]
         zenoh_config: Option<PathBuf>,
+        /// The lab's PKI (`pushswarm certs`): mutual TLS and the access-control list of
+        /// DIR/router.json5, with the router's certificate.
+        #[arg(long, value_name = "DIR")]
+        pki: Option<PathBuf>,
+    },
+    /// A lab's identities: a CA, one certificate and key per role (router, coordinator,
+    /// simulator, bridge, recorder, viewer, agent-0 ... agent-<N-1>), the router's config
+    /// (mutual TLS, access control by certificate name) and one client config per role.
+    /// Roles use them with --pki DIR.
+    #[command(after_help = "Example:
+  pushswarm certs --robots 12 --out lab-pki --host 10.0.0.1
+  pushswarm run scenarios/goto-8.toml --pki lab-pki")]
+    Certs {
+        /// Robots of the lab (agent-0 ... agent-<N-1>).
+        #[arg(long, value_name = "N")]
+        robots: u32,
+        /// The folder to write (ca.pem, certs/, <role>.json5).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// A name or address the routers are reached at, besides localhost and
+        /// 127.0.0.1 (the lab PC's); repeat for several.
+        #[arg(long, value_name = "HOST")]
+        host: Vec<String>,
+        /// Zenoh's link lease in every config, s: a host cut off for longer is lost
+        /// (its robots stopped) and rejoins when it is back.
+        #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+        lease_s: f64,
+        /// Replace a PKI already in the folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Measure the performance figures of the README: the 20-robot runs one process per
     /// robot and in one process side by side, where a tick's time goes, the step
@@ -458,8 +508,11 @@ pub enum Cmd {
         #[arg(long, default_value = pushswarm::session::DEFAULT_ENDPOINT, value_name = "ENDPOINT")]
         connect: Vec<String>,
         /// Zenoh JSON5 config file (TLS, access control).
-        #[arg(long, value_name = "FILE")]
+        #[arg(long, value_name = "FILE", conflicts_with = "pki")]
         zenoh_config: Option<PathBuf>,
+        /// The lab's PKI (`pushswarm certs`): joins with the recorder's certificate.
+        #[arg(long, value_name = "DIR")]
+        pki: Option<PathBuf>,
         /// Output folder.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,

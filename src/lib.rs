@@ -15,6 +15,7 @@ pub mod lab_check;
 pub mod launcher;
 pub mod line_tracking;
 pub mod live;
+pub mod pki;
 pub mod plot;
 pub mod recorder;
 pub mod replay;

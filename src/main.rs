@@ -25,13 +25,44 @@ fn runtime() -> tokio::runtime::Runtime {
 
 /// The bus options of a role started by hand, its Zenoh config checked (a bad file is
 /// bad input, exit 2, not a lost role).
-fn bus_opts(b: &Bus) -> Result<BusOptions, ExitCode> {
-    let endpoints =
-        if b.connect.is_empty() { vec![pushswarm::session::DEFAULT_ENDPOINT.to_string()] } else { b.connect.clone() };
-    let opts = BusOptions { endpoints, config_file: b.zenoh_config.clone() };
+fn bus_opts(b: &Bus, role: &str) -> Result<BusOptions, ExitCode> {
+    let endpoints = match (&b.pki, b.connect.is_empty()) {
+        (_, false) => b.connect.clone(),
+        (Some(_), true) => vec![pushswarm::session::DEFAULT_ENDPOINT.replace("tcp/", "tls/")],
+        (None, true) => vec![pushswarm::session::DEFAULT_ENDPOINT.to_string()],
+    };
+    let opts =
+        with_pki(BusOptions { endpoints, config_file: b.zenoh_config.clone(), ..Default::default() }, &b.pki, role)?;
     pushswarm::session::client_config(&opts).map_err(exit::bad_input)?;
-    Keys::new(&b.run).map_err(exit::bad_input)?;
+    keys_of(b).map_err(exit::bad_input)?;
     Ok(opts)
+}
+
+/// `opts` with identity `role` of the PKI in `pki`, if one is given (its config must be there).
+fn with_pki(opts: BusOptions, pki: &Option<std::path::PathBuf>, role: &str) -> Result<BusOptions, ExitCode> {
+    let Some(dir) = pki else { return Ok(opts) };
+    let file = pushswarm::pki::config_path(dir, role);
+    if !file.is_file() {
+        return Err(exit::bad_input(format!(
+            "--pki {}: no {} (made by `pushswarm certs`, with enough --robots?)",
+            dir.display(),
+            file.display()
+        )));
+    }
+    Ok(opts.with_pki(dir, role))
+}
+
+/// The run's keys, with the run's key from the environment ([`protocol::auth::ENV`]).
+fn keys_of(b: &Bus) -> Result<Keys, String> {
+    let secret = protocol::auth::RunKey::from_env()?;
+    if secret.is_none() && b.pki.is_none() {
+        tracing::warn!(
+            "run {}: no --pki and no {}: this role trusts any session that reaches its router",
+            b.run,
+            protocol::auth::ENV
+        );
+    }
+    Ok(Keys::new(&b.run)?.with_secret(secret))
 }
 
 fn clock(b: &Bus) -> Clock {
@@ -68,8 +99,12 @@ fn load(path: &std::path::Path, seed: Option<u64>) -> Result<protocol::Scenario,
 }
 
 /// A scenario role's input, checked before it starts: its scenario and its bus.
-fn role_inputs(scenario: &cli::ScenarioArgs, bus: &Bus) -> Result<(protocol::Scenario, BusOptions), ExitCode> {
-    Ok((load(&scenario.scenario, scenario.seed)?, bus_opts(bus)?))
+fn role_inputs(
+    scenario: &cli::ScenarioArgs,
+    bus: &Bus,
+    role: &str,
+) -> Result<(protocol::Scenario, BusOptions), ExitCode> {
+    Ok((load(&scenario.scenario, scenario.seed)?, bus_opts(bus, role)?))
 }
 
 /// A role process: logs its start and its end (info), and exits 0 or 3 (a role's input
@@ -137,6 +172,8 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             transport,
             listen,
             zenoh_config,
+            pki,
+            insecure,
             run,
             fail_fast,
             lab,
@@ -152,6 +189,9 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             transport,
             listen,
             zenoh_config,
+            pki,
+            insecure,
+            run_key: None,
             progress: true,
             exe: None,
             run,
@@ -176,12 +216,12 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             }
         }
         Cmd::Agent { id, bus } => {
-            let opts = match bus_opts(&bus) {
+            let opts = match bus_opts(&bus, &format!("agent-{id}")) {
                 Ok(o) => o,
                 Err(c) => return c,
             };
             role(&format!("agent {id}"), format!("run {} via {:?}", bus.run, opts.endpoints), async {
-                let keys = Keys::new(&bus.run)?;
+                let keys = keys_of(&bus)?;
                 let s = pushswarm::bus::client(&opts).await?;
                 match agent_node::run(s, keys, id, clock(&bus)).await? {
                     (agent_node::End::Summary, _) => Ok(()),
@@ -207,20 +247,20 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             }
         }
         Cmd::Simulator { run: None, .. } => exit::bad_input("simulator: --run is required (or --virtual-lab)"),
-        Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, realtime, .. } => {
-            let bus = Bus { run, connect, zenoh_config, realtime };
-            let (sc, opts) = match role_inputs(&scenario, &bus) {
+        Cmd::Simulator { scenario, run: Some(run), connect, zenoh_config, pki, realtime, .. } => {
+            let bus = Bus { run, connect, zenoh_config, pki, realtime };
+            let (sc, opts) = match role_inputs(&scenario, &bus, "simulator") {
                 Ok(x) => x,
                 Err(c) => return c,
             };
             role("simulator", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
-                let keys = Keys::new(&bus.run)?;
+                let keys = keys_of(&bus)?;
                 let s = pushswarm::bus::client(&opts).await?;
                 simulator_node::run(s, keys, sc, clock(&bus)).await
             })
         }
         Cmd::Bridge { scenario, lab, stamp_frames, bus } => {
-            let (sc, opts) = match role_inputs(&scenario, &bus) {
+            let (sc, opts) = match role_inputs(&scenario, &bus, "bridge") {
                 Ok(x) => x,
                 Err(c) => return c,
             };
@@ -240,7 +280,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             }
             pushswarm::roles::guardian::beat_if_guarded();
             role("bridge", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
-                let keys = Keys::new(&bus.run)?;
+                let keys = keys_of(&bus)?;
                 let s = pushswarm::bus::client(&opts).await?;
                 let o = pushswarm::roles::bridge_node::Options { stamp_frames };
                 pushswarm::roles::bridge_node::run(s, keys, sc, lab, o).await
@@ -274,18 +314,27 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             commands::stop(&lab, std::time::Duration::from_secs_f64(patience_s))
         }
         Cmd::Coordinator { scenario, bus } => {
-            let (sc, opts) = match role_inputs(&scenario, &bus) {
+            let (sc, opts) = match role_inputs(&scenario, &bus, "coordinator") {
                 Ok(x) => x,
                 Err(c) => return c,
             };
             role("coordinator", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
-                let keys = Keys::new(&bus.run)?;
+                let keys = keys_of(&bus)?;
                 let s = pushswarm::bus::client(&opts).await?;
                 coordinator_node::run(s, keys, sc).await
             })
         }
-        Cmd::Router { listen, zenoh_config } => {
-            let opts = BusOptions { endpoints: listen.clone(), config_file: zenoh_config };
+        Cmd::Router { listen, connect, zenoh_config, pki } => {
+            let opts = BusOptions {
+                endpoints: listen.clone(),
+                config_file: zenoh_config,
+                router_connect: connect,
+                ..Default::default()
+            };
+            let opts = match with_pki(opts, &pki, "router") {
+                Ok(o) => o,
+                Err(c) => return c,
+            };
             if let Err(e) = pushswarm::session::router_config(&opts) {
                 return exit::bad_input(e);
             }
@@ -336,14 +385,36 @@ fn dispatch(cmd: Cmd) -> ExitCode {
         Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
         Cmd::TeamOptimise { scenario, placement } => commands::team_optimise(&scenario, &placement),
-        Cmd::Record { run, connect, zenoh_config, out, foxglove } => {
-            let opts = launcher::RecordOptions {
-                run,
-                bus: BusOptions { endpoints: connect, config_file: zenoh_config },
-                out,
-                progress: true,
-                foxglove,
+        Cmd::Certs { robots, out, host, lease_s, force } => {
+            match pushswarm::pki::generate(&pushswarm::pki::CertsOptions {
+                robots,
+                out: out.clone(),
+                hosts: host,
+                lease_s,
+                force,
+            }) {
+                Ok(files) => {
+                    println!(
+                        "wrote {} files in {}: ca.pem, certs/, router.json5 and one <role>.json5 per role",
+                        files.len(),
+                        out.display()
+                    );
+                    println!("keep certs/*.key private; a host needs ca.pem, its roles' certs and configs");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => exit::bad_input(e),
+            }
+        }
+        Cmd::Record { run, connect, zenoh_config, pki, out, foxglove } => {
+            let bus = match with_pki(
+                BusOptions { endpoints: connect, config_file: zenoh_config, ..Default::default() },
+                &pki,
+                "recorder",
+            ) {
+                Ok(b) => b,
+                Err(c) => return c,
             };
+            let opts = launcher::RecordOptions { run, bus, out, progress: true, foxglove };
             finished(runtime().block_on(launcher::record(opts)))
         }
         Cmd::Replay { mcap, robot, scenario } => commands::replay(&mcap, robot, scenario.as_deref()),

@@ -165,6 +165,11 @@ impl Recorder {
     /// ([`CLOCK_LOCKSTEP`], [`CLOCK_REALTIME`], or [`CLOCK_UNKNOWN`] for `pushswarm
     /// record`, which joins a run it did not start), kept in the file's metadata for
     /// `pushswarm replay`.
+    /// The recorded run's robots.
+    pub fn robots(&self) -> usize {
+        self.scenario.robots.len()
+    }
+
     pub fn create(path: &Path, root: &str, scenario: &Scenario, clock: &str) -> Result<Self, Error> {
         let file = BufWriter::new(File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?);
         let mut w = mcap::WriteOptions::new()

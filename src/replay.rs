@@ -186,7 +186,7 @@ fn timeless_summary(bytes: &[u8]) -> Vec<u8> {
             s.agent_events.clear();
             s.rejected_by_reason.clear();
             s.wall_time_s = 0.0;
-            s.processes = 0;
+            s.processes = None;
             encode(&s)
         }
         Err(_) => bytes.to_vec(),

@@ -40,11 +40,27 @@ pub struct BusOptions {
     pub endpoints: Vec<String>,
     /// A Zenoh JSON5 config file to start from.
     pub config_file: Option<std::path::PathBuf>,
+    /// A router's other routers to connect to (a robot host's router joined to the lab
+    /// PC's); a client's are `endpoints`.
+    pub router_connect: Vec<String>,
+    /// The lab's PKI (`pushswarm certs`) and this process's identity in it: the config
+    /// file is `DIR/<role>.json5`, its certificates those under `DIR`.
+    pub pki: Option<(std::path::PathBuf, String)>,
+    /// A router's bound on frames, bytes (its run's scenario's; default the largest
+    /// scenario's).
+    pub frame_limit: Option<usize>,
 }
 
 impl BusOptions {
     pub fn loopback(endpoint: &str) -> Self {
-        Self { endpoints: vec![endpoint.to_string()], config_file: None }
+        Self { endpoints: vec![endpoint.to_string()], ..Default::default() }
+    }
+
+    /// Joins with identity `role` of the PKI in `dir`.
+    pub fn with_pki(mut self, dir: &Path, role: &str) -> Self {
+        self.config_file = Some(crate::pki::config_path(dir, role));
+        self.pki = Some((dir.to_path_buf(), role.to_string()));
+        self
     }
 }
 
@@ -53,6 +69,13 @@ fn base(opts: &BusOptions) -> Result<zenoh::Config, String> {
         Some(p) => load(p)?,
         None => zenoh::Config::default(),
     };
+    if let Some((dir, role)) = &opts.pki {
+        // The certificates where this host keeps the PKI's folder, whatever its path
+        // was where the configs were made.
+        for (key, path) in crate::pki::tls_paths(dir, role) {
+            set(&mut c, key, &serde_json::to_string(&path.display().to_string()).map_err(|e| e.to_string())?)?;
+        }
+    }
     set(&mut c, "scouting/multicast/enabled", "false")?;
     // A run is a closed system of one router and its clients: no gossip scouting.
     set(&mut c, "scouting/gossip/enabled", "false")?;
@@ -84,9 +107,38 @@ pub fn router_config(opts: &BusOptions) -> Result<zenoh::Config, String> {
     let mut c = base(opts)?;
     set(&mut c, "mode", "\"router\"")?;
     set(&mut c, "listen/endpoints", &endpoint_list(&opts.endpoints)?)?;
-    // Routers keep no connect list of their own.
-    set(&mut c, "connect/endpoints", "[]")?;
+    set(&mut c, "connect/endpoints", &serde_json::to_string(&opts.router_connect).map_err(|e| e.to_string())?)?;
+    set(
+        &mut c,
+        "low_pass_filter",
+        &serde_json::to_string(&low_pass_filter(opts.frame_limit)).map_err(|e| e.to_string())?,
+    )?;
     Ok(c)
+}
+
+/// Zenoh's low-pass filter for a run's router: every message larger than its key ever
+/// carries ([`protocol::keys::PAYLOAD_LIMITS`]; frames `frame_limit`) is dropped on the
+/// way in, before it is routed, so a stranger's large messages fill no role's queue.
+pub fn low_pass_filter(frame_limit: Option<usize>) -> serde_json::Value {
+    let mut rules: Vec<serde_json::Value> = protocol::keys::PAYLOAD_LIMITS
+        .iter()
+        .map(|(kind, limit)| {
+            let limit = if *kind == "frame" { frame_limit.unwrap_or(*limit) } else { *limit };
+            let messages = if ["scenario", "state"].contains(kind) { vec!["reply"] } else { vec!["put"] };
+            serde_json::json!({
+                "id": format!("size-{}", kind.replace("/*", "")),
+                "messages": messages,
+                "flows": ["ingress"],
+                "key_exprs": [format!("pushswarm/*/{kind}")],
+                "size_limit": limit,
+            })
+        })
+        .collect();
+    // A query names what it asks for and carries nothing.
+    rules.push(serde_json::json!({
+        "id": "size-query", "messages": ["query"], "flows": ["ingress"], "key_exprs": ["pushswarm/**"], "size_limit": 1024,
+    }));
+    serde_json::Value::Array(rules)
 }
 
 /// Config of a role: a client of the router at `opts.endpoints`.

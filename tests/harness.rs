@@ -14,7 +14,7 @@ async fn same_frames_in_every_layout(path: &Path, dir: &Path) -> pushswarm::RunO
     let z = run_in(path, &dir.join("zenoh"), Layout::InProcess).await;
     let m = run_in(path, &dir.join("multi"), Layout::MultiProcess).await;
     assert!(h.summary.success, "{:?}", h.summary);
-    assert_eq!((h.summary.processes, m.summary.processes), (1, 3 + h.summary.robots));
+    assert_eq!((h.summary.processes, m.summary.processes), (Some(1), Some(3 + h.summary.robots)));
     let fh = topic(&h, "/frame");
     assert_eq!(fh.len() as u64, h.summary.ticks + 1, "one frame per tick, 0..=ticks");
     for (o, layout) in [(&z, "in-process Zenoh"), (&m, "multi-process")] {

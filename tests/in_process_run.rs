@@ -19,7 +19,7 @@ async fn eight_agents_reach_their_goals_deterministically() {
     let a = run_in(&tmp.path().join("a"), "goto-8.toml", true).await;
     assert!(a.summary.success, "{:?}", a.summary);
     assert_eq!(a.summary.robots, 8);
-    assert_eq!(a.summary.processes, 1);
+    assert_eq!(a.summary.processes, Some(1));
     assert!(a.summary.targets.iter().all(|t| t.reached_at_s.is_some()));
     let err = a.summary.metrics.final_position_error_max_m.unwrap();
     assert!(err <= 0.02, "final error {err}");
@@ -48,7 +48,7 @@ async fn one_process_per_robot_gives_the_same_frames_as_one_process() {
     let tmp = tempfile::tempdir().unwrap();
     let multi = run_in(&tmp.path().join("multi"), "goto-8.toml", false).await;
     assert!(multi.summary.success, "{:?}", multi.summary);
-    assert_eq!(multi.summary.processes, 11, "launcher + coordinator + simulator + 8 agents");
+    assert_eq!(multi.summary.processes, Some(11), "launcher + coordinator + simulator + 8 agents");
     let single = run_in(&tmp.path().join("single"), "goto-8.toml", true).await;
     let fm = read_topic(&multi.out_dir.join("run.mcap"), "/frame").unwrap();
     let fs = read_topic(&single.out_dir.join("run.mcap"), "/frame").unwrap();

@@ -1,5 +1,5 @@
-//! Access (DESIGN.md §5, issue 13): the lab configurations under `config/` run as they
-//! are, with certificates made at test time by a CA of the test's own (rcgen):
+//! Access (DESIGN.md §5): the lab's PKI as `pushswarm certs` makes it (a CA, one
+//! certificate per role, the router's access control by certificate name):
 //!
 //! - an authorised run (router, coordinator, simulator and agents each with its own lab
 //!   certificate, over TLS with access control) goes end to end;
@@ -20,51 +20,28 @@ use std::time::{Duration, Instant};
 
 const EXE: &str = env!("CARGO_BIN_EXE_pushswarm");
 
-fn ca(cn: &str) -> (String, Issuer<'static, KeyPair>) {
+/// The lab's PKI as a user makes it (`pushswarm certs --robots 8`), in `tmp/pki`, and a
+/// certificate of another CA ("stranger") with a client config like the roles'.
+fn lab(tmp: &Path) -> PathBuf {
+    let dir = tmp.join("pki");
+    let st = Command::new(EXE).args(["certs", "--robots", "8", "--out"]).arg(&dir).status().unwrap();
+    assert!(st.success());
     let mut p = CertificateParams::new(Vec::<String>::new()).unwrap();
-    p.distinguished_name.push(DnType::CommonName, cn);
+    p.distinguished_name.push(DnType::CommonName, "another CA");
     p.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    p.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign, KeyUsagePurpose::DigitalSignature];
+    p.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::DigitalSignature];
     let key = KeyPair::generate().unwrap();
-    let pem = p.self_signed(&key).unwrap().pem();
-    (pem, Issuer::new(p, key))
-}
-
-/// A certificate of common name `cn` for 127.0.0.1 / localhost, server and client use.
-fn leaf(ca: &Issuer<'_, KeyPair>, cn: &str, dir: &Path) {
-    let mut p = CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()]).unwrap();
-    p.distinguished_name.push(DnType::CommonName, cn);
-    p.is_ca = IsCa::NoCa;
-    p.key_usages = vec![KeyUsagePurpose::DigitalSignature];
-    p.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
-    let key = KeyPair::generate().unwrap();
-    let cert = p.signed_by(&key, ca).unwrap();
-    std::fs::write(dir.join(format!("{cn}.pem")), cert.pem()).unwrap();
-    std::fs::write(dir.join(format!("{cn}.key")), key.serialize_pem()).unwrap();
-}
-
-/// The lab: certificates of the lab's CA for the router and `roles`, and one of another
-/// CA ("stranger"); configs from `config/` pointed at them. Returns the folder.
-fn lab(tmp: &Path, roles: &[&str]) -> PathBuf {
-    let certs = tmp.join("certs");
-    std::fs::create_dir_all(&certs).unwrap();
-    let (ca_pem, issuer) = ca("pushswarm lab CA");
-    std::fs::write(certs.join("ca.pem"), ca_pem).unwrap();
-    leaf(&issuer, "router", &certs);
-    for r in roles {
-        leaf(&issuer, r, &certs);
-    }
-    let (_, other) = ca("another CA");
-    leaf(&other, "stranger", &certs);
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
-    let at = |s: String| s.replace("\"certs/", &format!("\"{}/", certs.display()));
-    std::fs::write(tmp.join("router.json5"), at(std::fs::read_to_string(repo.join("lab-router.json5")).unwrap()))
-        .unwrap();
-    let client = at(std::fs::read_to_string(repo.join("lab-client.json5")).unwrap());
-    for r in roles.iter().chain(&["stranger"]) {
-        std::fs::write(tmp.join(format!("{r}.json5")), client.replace("ROLE", r)).unwrap();
-    }
-    tmp.to_path_buf()
+    p.self_signed(&key).unwrap();
+    let other = Issuer::new(p, key);
+    let mut l = CertificateParams::new(Vec::<String>::new()).unwrap();
+    l.distinguished_name.push(DnType::CommonName, "agent-3");
+    l.extended_key_usages = vec![ExtendedKeyUsagePurpose::ClientAuth];
+    let k = KeyPair::generate().unwrap();
+    std::fs::write(dir.join("certs/stranger.pem"), l.signed_by(&k, &other).unwrap().pem()).unwrap();
+    std::fs::write(dir.join("certs/stranger.key"), k.serialize_pem()).unwrap();
+    let agent = std::fs::read_to_string(dir.join("agent-3.json5")).unwrap();
+    std::fs::write(dir.join("stranger.json5"), agent.replace("agent-3.", "stranger.")).unwrap();
+    dir
 }
 
 fn tls_endpoint() -> String {
@@ -89,10 +66,17 @@ fn router(endpoint: &str, config: &Path) -> Proc {
     p
 }
 
+fn pki_router(endpoint: &str, pki: &Path) -> Proc {
+    let p = Proc(Command::new(EXE).args(["router", "--listen", endpoint, "--pki"]).arg(pki).spawn().unwrap());
+    std::thread::sleep(Duration::from_millis(500));
+    p
+}
+
 async fn session(endpoint: &str, config: Option<&Path>) -> Result<zenoh::Session, pushswarm::bus::Error> {
     let opts = pushswarm::session::BusOptions {
         endpoints: vec![endpoint.to_string()],
         config_file: config.map(Path::to_path_buf),
+        ..Default::default()
     };
     pushswarm::bus::client(&opts).await
 }
@@ -112,12 +96,9 @@ async fn session_retrying(endpoint: &str, config: &Path) -> zenoh::Session {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut roles = vec!["simulator".to_string(), "coordinator".into(), "recorder".into()];
-    roles.extend((0..8).map(|i| format!("agent-{i}")));
-    let refs: Vec<&str> = roles.iter().map(String::as_str).collect();
-    let dir = lab(tmp.path(), &refs);
+    let dir = lab(tmp.path());
     let ep = tls_endpoint();
-    let _router = router(&ep, &dir.join("router.json5"));
+    let _router = pki_router(&ep, &dir);
     let watch = session_retrying(&ep, &dir.join("recorder.json5")).await;
     let summaries = watch.declare_subscriber("pushswarm/lab-1/summary").await.unwrap();
 
@@ -126,7 +107,7 @@ async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
     let role = |args: &[&str], cfg: &str| {
         let log = std::fs::File::create(dir.join(format!("{cfg}.log"))).unwrap();
         let mut c = Command::new(EXE);
-        c.args(args).args(["--run", "lab-1", "--connect", &ep, "--zenoh-config"]).arg(dir.join(format!("{cfg}.json5")));
+        c.args(args).args(["--run", "lab-1", "--connect", &ep, "--pki"]).arg(&dir);
         Proc(c.stderr(log).spawn().unwrap())
     };
     let logs = || {
@@ -169,9 +150,9 @@ async fn an_authorised_lab_run_goes_end_to_end_over_tls() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sessions_without_a_lab_certificate_cannot_connect() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = lab(tmp.path(), &["agent-3"]);
+    let dir = lab(tmp.path());
     let ep = tls_endpoint();
-    let _router = router(&ep, &dir.join("router.json5"));
+    let _router = pki_router(&ep, &dir);
     // The lab's certificate connects (the router is up) ...
     let ok = session_retrying(&ep, &dir.join("agent-3.json5")).await;
     drop(ok);
@@ -183,7 +164,7 @@ async fn sessions_without_a_lab_certificate_cannot_connect() {
         &ca_only,
         format!(
             "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}",
-            dir.join("certs/ca.pem").display()
+            dir.join("ca.pem").display()
         ),
     )
     .unwrap();
@@ -208,9 +189,9 @@ async fn hears(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_agent_3_moves_robot_3() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = lab(tmp.path(), &["simulator", "agent-3", "agent-4", "coordinator"]);
+    let dir = lab(tmp.path());
     let ep = tls_endpoint();
-    let _router = router(&ep, &dir.join("router.json5"));
+    let _router = pki_router(&ep, &dir);
     // The simulator's session listens for robot 3's commands, as the simulator does.
     let sim = session_retrying(&ep, &dir.join("simulator.json5")).await;
     let cmds = sim.declare_subscriber("pushswarm/lab-1/robot/*/cmd").await.unwrap();

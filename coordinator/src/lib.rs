@@ -43,6 +43,8 @@ pub struct Coordinator {
     rejects: RejectCounter,
     /// The tick and time of the last frame stepped.
     last_frame: Option<(u64, f64)>,
+    /// The newest frame, for a summary of a run cut short ([`Coordinator::interrupted`]).
+    last: Option<WorldFrame>,
     /// The frames' ticks taken in.
     seqs: protocol::SeqWindow,
     /// Agents whose liveliness token is gone, and the run's lost and rejoined events.
@@ -89,6 +91,7 @@ impl Coordinator {
             run: String::new(),
             rejects: RejectCounter::default(),
             last_frame: None,
+            last: None,
             seqs: protocol::SeqWindow::from_start(),
             lost: BTreeSet::new(),
             events: Vec::new(),
@@ -222,11 +225,34 @@ impl Coordinator {
     /// The simulator went before the run's end: the run fails, with the last frame seen.
     /// `None` when the run had already ended.
     pub fn simulator_lost(&mut self) -> Option<RunSummary> {
+        let t = self.last_frame.map_or(0.0, |(_, t)| t);
+        let mut s = self.cut_short(format!("simulator lost at t = {t:.2} s"))?;
+        s.aborted = true;
+        Some(s)
+    }
+
+    /// The summary so far when the run is stopped from outside (the user's Ctrl-C, a
+    /// SIGTERM): failed and interrupted. `None` after the run's own summary.
+    pub fn interrupted(&mut self) -> Option<RunSummary> {
+        let t = self.last_frame.map_or(0.0, |(_, t)| t);
+        let mut s = self.cut_short(format!("interrupted at t = {t:.2} s"))?;
+        s.interrupted = true;
+        Some(s)
+    }
+
+    /// The run's summary now, judged on the last frame as at the time limit (the targets
+    /// reached so far, the metrics of that frame), failed with `reason`.
+    fn cut_short(&mut self, reason: String) -> Option<RunSummary> {
         if self.summary.is_some() {
             return None;
         }
-        let (seq, t) = self.last_frame.unwrap_or((0, 0.0));
-        let s = self.summarize_at(seq, t, false, format!("simulator lost at t = {t:.2} s"), Default::default());
+        let mut s = match self.last.take() {
+            Some(frame) => self.judge(&frame, true).summary,
+            None => None,
+        }
+        .unwrap_or_else(|| self.summarize_at(0, 0.0, false, String::new(), Default::default()));
+        s.success = false;
+        s.reason = reason;
         self.summary = Some(s.clone());
         Some(s)
     }
@@ -315,6 +341,10 @@ impl Coordinator {
     /// heartbeat), the next density, and the summary when the run ends now.
     pub fn step(&mut self, frame: &WorldFrame) -> CoordinatorStep {
         self.last_frame = Some((frame.seq, frame.time_s));
+        match &mut self.last {
+            Some(l) => l.clone_from(frame),
+            None => self.last = Some(frame.clone()),
+        }
         if !self.sc.faults.crashes.is_empty() {
             self.scheduled(frame);
         }
@@ -322,6 +352,11 @@ impl Coordinator {
             return self.advance(frame, TaskKind::Done, None);
         }
         let out_of_time = frame.time_s >= self.sc.time.limit_s;
+        self.judge(frame, out_of_time)
+    }
+
+    /// The task's step on `frame`, as at the time limit when `out_of_time`.
+    fn judge(&mut self, frame: &WorldFrame, out_of_time: bool) -> CoordinatorStep {
         match &self.sc.task {
             TaskSpec::Goto { .. } => self.step_goto(frame, out_of_time),
             TaskSpec::Swarm { .. } => self.step_swarm(frame, out_of_time),

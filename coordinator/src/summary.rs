@@ -51,7 +51,8 @@ impl Coordinator {
             wall_time_s: 0.0,
             ticks: seq,
             robots: self.sc.robots.len() as u32,
-            processes: 0,
+            processes: None,
+            aborted: false,
             targets: self
                 .target_names()
                 .into_iter()

@@ -61,10 +61,13 @@ pub enum Reject {
     Conflicting,
     /// A summary of another run.
     OtherRun,
+    /// Larger than any message its key carries ([`crate::keys::max_payload`]): dropped
+    /// undecoded.
+    TooLarge,
 }
 
 impl Reject {
-    pub const ALL: [Reject; 9] = [
+    pub const ALL: [Reject; 10] = [
         Reject::Malformed,
         Reject::Invalid,
         Reject::UnknownRobot,
@@ -74,6 +77,7 @@ impl Reject {
         Reject::UnknownTaskVersion,
         Reject::Conflicting,
         Reject::OtherRun,
+        Reject::TooLarge,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -87,6 +91,7 @@ impl Reject {
             Reject::UnknownTaskVersion => "unknown_task_version",
             Reject::Conflicting => "conflicting",
             Reject::OtherRun => "other_run",
+            Reject::TooLarge => "too_large",
         }
     }
 }
@@ -103,7 +108,13 @@ pub struct RejectCounter {
 
 impl RejectCounter {
     /// Decodes `bytes`; on failure logs the key and reason, counts it and returns `None`.
+    /// A payload larger than its key ever carries is not decoded.
     pub fn decode<T: DeserializeOwned + Validate>(&self, key: &str, bytes: &[u8]) -> Option<T> {
+        let max = crate::keys::max_payload(key);
+        if bytes.len() > max {
+            self.count_as(key, Reject::TooLarge, &format!("{} bytes, at most {max}", bytes.len()));
+            return None;
+        }
         match decode(bytes) {
             Ok(m) => Some(m),
             Err(e) => {
@@ -132,9 +143,13 @@ impl RejectCounter {
         self.count_as(key, why, why.as_str());
     }
 
+    /// Counts; logs the first ten of a reason, then each time its count doubles (a flood
+    /// of bad messages is counted in full but logged a few dozen times).
     fn count_as(&self, key: &str, why: Reject, detail: &str) {
-        self.counts[why as usize].fetch_add(1, Ordering::Relaxed);
-        tracing::warn!(key, reason = why.as_str(), detail, rejected_total = self.count(), "rejected message");
+        let n = self.counts[why as usize].fetch_add(1, Ordering::Relaxed) + 1;
+        if n <= 10 || n.is_power_of_two() {
+            tracing::warn!(key, reason = why.as_str(), detail, of_this_reason = n, "rejected message");
+        }
     }
 
     /// Every rejection so far.

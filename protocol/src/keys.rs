@@ -1,10 +1,11 @@
 //! Key expressions: everything of a run lives under `pushswarm/<run>/`, so concurrent
 //! runs share a router without seeing each other.
 
-/// Builds the keys of one run.
+/// Builds the keys of one run, and holds its key ([`crate::auth`]) if it has one.
 #[derive(Debug, Clone)]
 pub struct Keys {
     root: String,
+    secret: Option<std::sync::Arc<RunKey>>,
 }
 
 impl Keys {
@@ -13,7 +14,32 @@ impl Keys {
         if run.is_empty() || run.contains(['/', '*', '$', '?', '#']) {
             return Err(format!("run name {run:?} is not a single key chunk"));
         }
-        Ok(Self { root: format!("pushswarm/{run}") })
+        Ok(Self { root: format!("pushswarm/{run}"), secret: None })
+    }
+
+    /// These keys with the run's key: messages are tagged and checked with it.
+    pub fn with_secret(mut self, secret: Option<RunKey>) -> Self {
+        self.secret = secret.map(std::sync::Arc::new);
+        self
+    }
+
+    /// Whether the run has a key.
+    pub fn keyed(&self) -> bool {
+        self.secret.is_some()
+    }
+
+    /// The tag of `payload` on `key` when the run has a key.
+    pub fn tag(&self, key: &str, payload: &[u8]) -> Option<[u8; crate::auth::TAG_LEN]> {
+        self.secret.as_ref().map(|k| k.tag(key, payload))
+    }
+
+    /// Whether a message on `key` may be acted on: always in a run without a key; in a
+    /// keyed run only when `tag` is the payload's.
+    pub fn authentic(&self, key: &str, payload: &[u8], tag: Option<&[u8]>) -> bool {
+        match &self.secret {
+            None => true,
+            Some(k) => tag.is_some_and(|t| k.verify(key, payload, t)),
+        }
     }
     pub fn root(&self) -> &str {
         &self.root
@@ -90,9 +116,65 @@ impl Keys {
     }
 }
 
+/// The largest payload a run's frame carries for `bodies` robots and objects, bytes: a
+/// body's state is under 300 bytes of JSON; four times that, and room for the rest.
+pub fn frame_bound(bodies: usize) -> usize {
+    16 * 1024 + 1200 * bodies
+}
+
+/// The largest payload, bytes, a message on each kind of a run's keys may carry, as
+/// `(key expression under pushswarm/<run>/, bytes)`: the bounds of the scenario's lists
+/// ([`crate::scenario::schema`]) with room to spare. The router drops larger messages
+/// (its low-pass filter) and every role drops them undecoded ([`max_payload`]), so a
+/// stranger's large messages reach no role. The frame's bound is the largest scenario's
+/// ([`frame_bound`]); a run's router applies its own scenario's.
+pub const PAYLOAD_LIMITS: [(&str, usize); 12] = [
+    ("frame", 16 * 1024 + 1200 * 1100),
+    ("sim_stats", 256 * 1024),
+    ("task", 256 * 1024),
+    ("density", 16 * 1024),
+    ("tick", 4 * 1024),
+    ("summary", 256 * 1024),
+    ("targets", 64 * 1024),
+    ("assign/*", 16 * 1024),
+    ("robot/*/cmd", 4 * 1024),
+    // A status carries the robot's plan when it changes.
+    ("robot/*/status", 128 * 1024),
+    // The scenario served to the roles (polygons of up to 256 points).
+    ("scenario", 8 * 1024 * 1024),
+    ("state", 512 * 1024),
+];
+
+/// The largest payload a message on `key` may carry ([`PAYLOAD_LIMITS`]); 64 KiB for a
+/// key of no known kind.
+pub fn max_payload(key: &str) -> usize {
+    let leaf = key.strip_prefix("pushswarm/").and_then(|k| k.split_once('/')).map_or(key, |(_, rest)| rest);
+    let robot = leaf.strip_prefix("robot/").and_then(|r| r.split_once('/')).map(|(_, l)| l);
+    let kind = match (robot, leaf.split_once('/')) {
+        (Some("cmd"), _) => "robot/*/cmd",
+        (Some("status"), _) => "robot/*/status",
+        (_, Some(("assign", _))) => "assign/*",
+        _ => leaf,
+    };
+    PAYLOAD_LIMITS.iter().find(|(k, _)| *k == kind).map_or(64 * 1024, |(_, n)| *n)
+}
+
+use crate::auth::RunKey;
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_key_has_its_bound() {
+        let k = Keys::new("r1").unwrap();
+        assert_eq!(max_payload(&k.cmd(3)), 4 * 1024);
+        assert_eq!(max_payload(&k.status(12)), 128 * 1024);
+        assert_eq!(max_payload(&k.assign(2)), 16 * 1024);
+        assert_eq!(max_payload(&k.tick()), 4 * 1024);
+        assert!(max_payload(&k.frame()) >= frame_bound(1100));
+        assert_eq!(max_payload("pushswarm/r1/whatever"), 64 * 1024);
+    }
 
     #[test]
     fn keys_and_parsing() {

@@ -4,6 +4,7 @@
 //!
 //! Nothing here knows about physics or control; every process depends on this crate.
 
+pub mod auth;
 pub mod codec;
 pub mod keys;
 pub mod messages;

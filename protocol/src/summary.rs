@@ -24,13 +24,20 @@ pub struct RunSummary {
     pub success: bool,
     /// Why the run ended (`all targets reached`, `time limit 60 s`, ...).
     pub reason: String,
+    /// The run ended without the task's verdict because a role it needs was lost (the
+    /// simulator, the bridge): the targets and metrics are those of the moment of the
+    /// loss, and the launcher exits 3.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub aborted: bool,
     pub sim_time_s: f64,
     /// Wall time from the first frame to the end; filled by the launcher.
     pub wall_time_s: f64,
     pub ticks: u64,
     pub robots: u32,
-    /// OS processes the run used (launcher included); filled by the launcher.
-    pub processes: u32,
+    /// OS processes the run used (launcher included); filled by the launcher, `null`
+    /// where it cannot be known (`pushswarm record` of a run started elsewhere).
+    #[serde(default)]
+    pub processes: Option<u32>,
     pub targets: Vec<TargetResult>,
     /// Behaviour-specific figures: errors, times, δ.
     pub metrics: Metrics,

@@ -2,6 +2,11 @@
 //! simulator steps only when every live agent has answered tick k and the coordinator
 //! has published its task for tick k + 1, or when the wall-clock timeout passes (then the
 //! missing robots hold still). Time is passed in; nothing here reads a clock.
+//!
+//! A robot that missed a tick's timeout is *silent*: it is not waited for again until
+//! its agent answers a tick (or its token comes back). A live token with no agent behind
+//! it (a paused process, a stranger's copy of a dead agent's token) then costs one
+//! timeout, not one per tick.
 
 use protocol::Reject;
 use std::collections::BTreeSet;
@@ -14,6 +19,8 @@ pub struct Lockstep {
     /// frame already out may not have reached them).
     joining: BTreeSet<u32>,
     answered: BTreeSet<u32>,
+    /// Live robots not waited for since they missed a timeout.
+    silent: BTreeSet<u32>,
     coordinator_done: bool,
     started_at: f64,
     timeout_s: f64,
@@ -40,6 +47,7 @@ impl Lockstep {
             live: BTreeSet::new(),
             joining: BTreeSet::new(),
             answered: BTreeSet::new(),
+            silent: BTreeSet::new(),
             coordinator_done: false,
             started_at: 0.0,
             timeout_s,
@@ -51,6 +59,7 @@ impl Lockstep {
     /// Robot `robot`'s agent came up (waited for from the next frame) or went (not
     /// waited for from now on).
     pub fn set_live(&mut self, robot: u32, live: bool) {
+        self.silent.remove(&robot);
         if live {
             self.joining.insert(robot);
         } else {
@@ -88,6 +97,7 @@ impl Lockstep {
         if !self.answered.insert(robot) {
             return Err(Reject::Conflicting);
         }
+        self.silent.remove(&robot);
         Ok(())
     }
 
@@ -108,9 +118,19 @@ impl Lockstep {
         self.tick
     }
 
-    /// Live robots that have not answered this tick.
+    /// Live robots waited for that have not answered this tick.
     pub fn unanswered(&self) -> Vec<u32> {
-        self.live.iter().filter(|r| !self.answered.contains(r)).copied().collect()
+        self.waited().filter(|r| !self.answered.contains(r)).collect()
+    }
+
+    /// Live robots that are not silent.
+    fn waited(&self) -> impl Iterator<Item = u32> + '_ {
+        self.live.iter().filter(|r| !self.silent.contains(r)).copied()
+    }
+
+    /// Live robots not waited for since they missed a timeout.
+    pub fn silent(&self) -> &BTreeSet<u32> {
+        &self.silent
     }
 
     /// Whether the coordinator has acknowledged this tick.
@@ -121,7 +141,7 @@ impl Lockstep {
     /// Whether tick k may be stepped now without waiting: every live robot answered and
     /// the coordinator acknowledged (no timeout is counted).
     pub fn ready(&self) -> bool {
-        self.coordinator_done && self.live.iter().all(|r| self.answered.contains(r))
+        self.coordinator_done && self.waited().all(|r| self.answered.contains(&r))
     }
 
     pub fn gate(&mut self, now: f64) -> Gate {
@@ -130,7 +150,9 @@ impl Lockstep {
         }
         if now - self.started_at >= self.timeout_s {
             self.timeouts += 1;
-            return Gate::Step { missing: self.unanswered() };
+            let missing = self.unanswered();
+            self.silent.extend(&missing);
+            return Gate::Step { missing };
         }
         Gate::Wait
     }
@@ -172,27 +194,40 @@ mod tests {
         assert_eq!(l.gate(10.5), Gate::Wait);
         assert_eq!(l.gate(11.0), Gate::Step { missing: vec![1] });
         assert_eq!(l.timeouts, 1);
-        // A robot that left (liveliness token gone) is not waited for, at once.
+        // Silent since: not waited for while its token stays ...
         l.begin(1, 12.0, []);
         l.command(0, 1).unwrap();
         l.acknowledge(2).unwrap();
-        assert_eq!(l.gate(12.0), Gate::Wait);
-        l.set_live(1, false);
-        assert_eq!(l.gate(12.0), Gate::Step { missing: vec![] });
-        // One that comes back mid-tick is waited for from the next frame, not this one.
-        l.begin(2, 13.0, []);
-        l.set_live(1, true);
+        assert_eq!(l.gate(12.0), Gate::Step { missing: vec![] }, "a silent robot is not waited for");
+        assert!(l.silent().contains(&1));
+        // ... until it answers a tick, when it is waited for again.
+        l.begin(2, 12.5, []);
+        l.command(1, 2).unwrap();
         l.command(0, 2).unwrap();
         l.acknowledge(3).unwrap();
-        assert_eq!(l.gate(13.0), Gate::Step { missing: vec![] });
-        l.begin(3, 14.0, []);
+        assert!(l.silent().is_empty());
+        assert_eq!(l.gate(12.5), Gate::Step { missing: vec![] });
+        l.begin(3, 12.6, []);
         l.command(0, 3).unwrap();
         l.acknowledge(4).unwrap();
-        assert_eq!(l.gate(14.0), Gate::Wait, "robot 1 is waited for now");
-        // An excused robot (its frame lost) is not.
-        l.begin(4, 15.0, [1]);
+        assert_eq!(l.gate(12.6), Gate::Wait, "robot 1 answers again, so it is waited for");
+        // A robot that left (liveliness token gone) is not waited for, at once.
+        l.set_live(1, false);
+        assert_eq!(l.gate(12.6), Gate::Step { missing: vec![] });
+        // One that comes back mid-tick is waited for from the next frame, not this one.
+        l.begin(4, 13.0, []);
+        l.set_live(1, true);
         l.command(0, 4).unwrap();
         l.acknowledge(5).unwrap();
+        assert_eq!(l.gate(13.0), Gate::Step { missing: vec![] });
+        l.begin(5, 14.0, []);
+        l.command(0, 5).unwrap();
+        l.acknowledge(6).unwrap();
+        assert_eq!(l.gate(14.0), Gate::Wait, "robot 1 is waited for now");
+        // An excused robot (its frame lost) is not.
+        l.begin(6, 15.0, [1]);
+        l.command(0, 6).unwrap();
+        l.acknowledge(7).unwrap();
         assert_eq!(l.gate(15.0), Gate::Step { missing: vec![] });
     }
 }

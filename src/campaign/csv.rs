@@ -175,7 +175,14 @@ pub(super) fn timing(path: &Path, rows: &[Row]) -> Result<(), String> {
     s.push('\n');
     for r in rows {
         if let Ok(o) = &r.outcome {
-            let _ = write!(s, "{},{},{},{:.3}", r.scenario, r.seed, o.summary.processes, o.summary.wall_time_s);
+            let _ = write!(
+                s,
+                "{},{},{},{:.3}",
+                r.scenario,
+                r.seed,
+                o.summary.processes.map_or(String::new(), |p| p.to_string()),
+                o.summary.wall_time_s
+            );
             for k in protocol::WALL_CLOCK_METRICS {
                 let _ = write!(s, ",{}", opt(metric(o, k), 5));
             }

@@ -44,6 +44,15 @@ pub struct RunOptions {
     pub listen: Option<String>,
     /// Zenoh config file passed to the router and every role.
     pub zenoh_config: Option<PathBuf>,
+    /// The lab's PKI (`pushswarm certs`): the router and every role with its own
+    /// certificate, over TLS.
+    pub pki: Option<PathBuf>,
+    /// `--listen` on an address other hosts reach, without a PKI.
+    pub insecure: bool,
+    /// The run's key ([`protocol::auth`]); default a fresh one (none with a PKI). A
+    /// caller that starts roles of its own (a test, a script) passes the key it gives
+    /// them.
+    pub run_key: Option<protocol::auth::RunKey>,
     pub progress: bool,
     /// The `pushswarm` binary to start roles with; default this executable.
     pub exe: Option<PathBuf>,
@@ -168,9 +177,12 @@ struct Ran {
     failure: Option<String>,
     /// Wall time from the first frame to the summary, s.
     wall_s: f64,
-    processes: u32,
+    /// `None` where it cannot be known (`pushswarm record`).
+    processes: Option<u32>,
     /// The user stopped the run before its end.
     interrupted: bool,
+    /// What the watch refused as forged.
+    forged: watch::Forgeries,
 }
 
 /// Runs a scenario to its end.
@@ -281,7 +293,7 @@ fn harness(
     // As over Zenoh: from the first frame to the summary (the simulator's own figure).
     let wall_s = result.as_ref().map_or_else(|_| t0.elapsed().as_secs_f64(), |s| s.wall_s);
     let interrupted = result.is_err() && stop.load(std::sync::atomic::Ordering::Relaxed);
-    Ok(Ran { recorder, failure: result.err(), wall_s, processes: 1, interrupted })
+    Ok(Ran { recorder, failure: result.err(), wall_s, processes: Some(1), interrupted, forged: Default::default() })
 }
 
 /// The demo scenario, embedded so `pushswarm demo` needs no files.

@@ -10,8 +10,9 @@ use std::path::Path;
 pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<RunOutcome, LaunchError> {
     let (frames, last_t) = (ran.recorder.frames, ran.recorder.last_frame_time_s);
     let (trajectories, summary, stats) = ran.recorder.finish().map_err(other("finishing run.mcap"))?;
-    // Lost without the coordinator's word (and not stopped by the user): exit code 3.
-    let aborted = summary.is_none() && !ran.interrupted;
+    // Lost (and not stopped by the user): without the coordinator's word, or with its
+    // word that a role it needs went (its targets and metrics of that moment): exit 3.
+    let aborted = !ran.interrupted && summary.as_ref().is_none_or(|s| s.aborted);
     let mut summary = match (summary, ran.failure) {
         // The coordinator's word on the task stands; a role that failed after it is
         // only logged.
@@ -30,6 +31,10 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
             failed_summary(sc, run, why, frames, last_t)
         }
     };
+    if let Some(v) = ran.forged.verdict() {
+        eprintln!("run {run}: {v}");
+        summary.reason = format!("{}; {v}", summary.reason);
+    }
     summary.wall_time_s = ran.wall_s;
     summary.interrupted = ran.interrupted;
     summary.processes = ran.processes;
@@ -70,7 +75,8 @@ fn failed_summary(sc: &Scenario, run: &str, reason: String, frames: u64, last_t:
         wall_time_s: 0.0,
         ticks: frames.saturating_sub(1),
         robots: sc.robots.len() as u32,
-        processes: 0,
+        processes: None,
+        aborted: true,
         targets: Vec::new(),
         metrics: Default::default(),
         agent_events: Vec::new(),
@@ -106,7 +112,8 @@ pub fn table(o: &RunOutcome) -> String {
     let reached = s.targets.iter().filter(|t| t.reached_at_s.is_some()).count();
     row(&mut t, "targets", format!("{reached}/{} reached", s.targets.len()));
     row(&mut t, "time", format!("{:.2} s simulated in {:.2} s wall, {} ticks", s.sim_time_s, s.wall_time_s, s.ticks));
-    row(&mut t, "robots", format!("{} in {} OS processes", s.robots, s.processes));
+    let processes = s.processes.map_or("an unknown number of".to_string(), |p| p.to_string());
+    row(&mut t, "robots", format!("{} in {processes} OS processes", s.robots));
     if let Some(st) = &o.stats {
         row(&mut t, "speed", format!("{:.0} ticks/s, {:.1}x real time", st.ticks_per_s, st.real_time_factor));
     }

@@ -33,10 +33,11 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     let s = bus::client(&opts.bus).await.map_err(other("session"))?;
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
     // Subscribed before the scenario is fetched, so nothing after it is missed.
-    let _samples = bus::forward(&s, keys.all(), tx.clone(), Event::Sample).await.map_err(other("subscription"))?;
+    let _samples =
+        bus::forward(&s, &keys, keys.all(), tx.clone(), Event::Sample).await.map_err(other("subscription"))?;
     let _alive =
         bus::forward_liveliness(&s, keys.all_alive(), tx.clone(), Event::Alive).await.map_err(other("subscription"))?;
-    let sc = bus::fetch_scenario(&s, &keys.scenario(), STARTUP_PATIENCE).await.map_err(other("scenario"))?;
+    let sc = bus::fetch_scenario(&s, &keys, STARTUP_PATIENCE).await.map_err(other("scenario"))?;
     std::fs::create_dir_all(&opts.out).map_err(other(&format!("cannot create {}", opts.out.display())))?;
     let json = serde_json::to_vec_pretty(&sc).map_err(other("scenario"))?;
     std::fs::write(opts.out.join("scenario.json"), json).map_err(other("cannot write scenario.json"))?;
@@ -49,7 +50,7 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
     let bar = progress_bar(opts.progress, &sc)?;
     // A lab run is paced by the wall clock; this bounds a recording nobody stops.
     let wall_limit = Duration::from_secs_f64(120.0 + 10.0 * sc.time.limit_s);
-    let w = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, |_, _, _, _| Ok(None)).await?;
+    let w = watch(&mut rx, &mut recorder, &keys, &bar, wall_limit, Duration::ZERO, |_, _, _, _| Ok(None)).await?;
     drop(s);
     if let Some(l) = recorder.take_live() {
         tokio::time::sleep(crate::live::LINGER).await;
@@ -59,6 +60,13 @@ pub async fn record(opts: RecordOptions) -> Result<RunOutcome, LaunchError> {
         &sc,
         keys.run(),
         &opts.out,
-        Ran { recorder, failure: w.failure, wall_s: w.wall_s, processes: 0, interrupted: w.interrupted },
+        Ran {
+            recorder,
+            failure: w.failure,
+            wall_s: w.wall_s,
+            processes: None,
+            interrupted: w.interrupted,
+            forged: w.forged,
+        },
     )
 }

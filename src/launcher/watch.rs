@@ -15,8 +15,9 @@ use tokio::sync::mpsc;
 
 /// What the watch loop hears.
 pub(super) enum Event {
-    Sample(String, Vec<u8>),
-    Alive(String, bool),
+    /// A message, and whether it is authentic ([`crate::bus::authentic`]).
+    Sample(String, Vec<u8>, bool),
+    Alive(String, crate::bus::Token),
     /// A role this process started ended.
     RoleEnded(String, Result<(), String>),
     /// The user stopped the watch (Ctrl-C).
@@ -27,20 +28,74 @@ pub(super) enum Event {
 /// (at a normal end the summary is already on its way).
 pub(super) const LOSS_GRACE: Duration = Duration::from_secs(3);
 
+/// What the watch refused: messages without the run's tag, by key kind, and liveliness
+/// tokens no role of the run declares (another id, a role the run does not have, or a
+/// Delete the router refuted).
+#[derive(Debug, Default, Clone)]
+pub(super) struct Forgeries {
+    pub messages: std::collections::BTreeMap<String, u64>,
+    pub tokens: std::collections::BTreeMap<String, u64>,
+}
+
+impl Forgeries {
+    fn note(map: &mut std::collections::BTreeMap<String, u64>, what: String) {
+        let n = map.entry(what.clone()).or_default();
+        *n += 1;
+        if *n == 1 {
+            tracing::warn!("refused a forged {what} (counted in the run's verdict)");
+        }
+    }
+
+    /// The verdict's words, if anything was refused.
+    pub fn verdict(&self) -> Option<String> {
+        let list = |m: &std::collections::BTreeMap<String, u64>| {
+            m.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
+        };
+        let (m, t): (u64, u64) = (self.messages.values().sum(), self.tokens.values().sum());
+        match (m, t) {
+            (0, 0) => None,
+            (m, 0) => Some(format!("{m} forged messages refused ({})", list(&self.messages))),
+            (0, t) => Some(format!("{t} forged liveliness tokens refused ({})", list(&self.tokens))),
+            (m, t) => Some(format!(
+                "{m} forged messages ({}) and {t} forged liveliness tokens ({}) refused",
+                list(&self.messages),
+                list(&self.tokens)
+            )),
+        }
+    }
+}
+
+/// A message for the console: above the progress bar, or on stderr when there is none
+/// (not a terminal), so that a lost agent is reported in any console.
+pub(super) fn say(bar: &ProgressBar, msg: String) {
+    if bar.is_hidden() {
+        eprintln!("{msg}");
+    } else {
+        bar.println(msg);
+    }
+}
+
 /// Where a run stands, as the watch has seen it.
 #[derive(Default)]
 pub(super) struct Watch {
+    pub forged: Forgeries,
     pub first_frame: Option<Instant>,
     pub summary_at: Option<Instant>,
     /// The coordinator or the simulator went, why, and when.
     pub lost: Option<(String, Instant)>,
     /// Every role this process started has ended.
     pub all_ended_at: Option<Instant>,
+    /// The user stopped the run (its roles are told to stop) and until when the watch
+    /// waits for the coordinator's summary so far.
+    pub stopped_until: Option<Instant>,
 }
 
 impl Watch {
     /// When to stop waiting for the next event.
     fn wait_until(&self, deadline: Instant) -> Instant {
+        if let (None, Some(t)) = (self.summary_at, self.stopped_until) {
+            return t;
+        }
         match (self.summary_at, self.all_ended_at, &self.lost) {
             (None, _, Some((_, t))) => *t + LOSS_GRACE,
             // After the summary, wait for the simulator's report (its timing and the true
@@ -119,6 +174,7 @@ pub(super) async fn watch(
     keys: &Keys,
     bar: &ProgressBar,
     wall_limit: Duration,
+    stop_grace: Duration,
     mut role_ended: impl FnMut(&mut Watch, f64, String, Result<(), String>) -> Result<Option<String>, LaunchError>,
 ) -> Result<Watched, LaunchError> {
     let deadline = Instant::now() + wall_limit;
@@ -131,6 +187,9 @@ pub(super) async fn watch(
             Err(_) => {
                 break match (&w.summary_at, &w.lost, &w.all_ended_at) {
                     (Some(_), _, _) => None,
+                    _ if interrupted => {
+                        Some(format!("interrupted by the user at t = {:.2} s", recorder.last_frame_time_s))
+                    }
                     (None, Some((why, _)), _) => Some(why.clone()),
                     (None, None, Some(_)) => Some("every role ended without a summary".into()),
                     (None, None, None) => Some(format!("no result within {wall_limit:?}")),
@@ -138,7 +197,11 @@ pub(super) async fn watch(
             }
         };
         match ev {
-            Event::Sample(k, b) => {
+            Event::Sample(k, _, false) => {
+                let kind = k.strip_prefix(keys.root()).unwrap_or(&k).trim_start_matches('/').to_string();
+                Forgeries::note(&mut w.forged.messages, kind);
+            }
+            Event::Sample(k, b, true) => {
                 let frames = recorder.frames;
                 recorder.record(&k, &b).map_err(other("recording"))?;
                 if recorder.frames != frames {
@@ -152,15 +215,27 @@ pub(super) async fn watch(
                     break None;
                 }
             }
-            Event::Alive(k, up) => {
+            Event::Alive(k, token) => {
                 let t = recorder.last_frame_time_s;
                 let running = w.first_frame.is_some() && w.summary_at.is_none();
+                let robots = recorder.robots();
+                let ours = match keys.parse_alive(&k) {
+                    Some(("coordinator" | "simulator", "0")) => true,
+                    Some(("agent", id)) => id.parse::<usize>().is_ok_and(|i| i < robots && i.to_string() == id),
+                    _ => false,
+                };
+                let what = k.strip_prefix(keys.root()).unwrap_or(&k).trim_start_matches('/').to_string();
+                if !ours || token == crate::bus::Token::Refuted {
+                    Forgeries::note(&mut w.forged.tokens, what);
+                    continue;
+                }
+                let up = token == crate::bus::Token::Up;
                 match keys.parse_alive(&k) {
                     Some((role @ ("coordinator" | "simulator"), _)) if !up && running && w.lost.is_none() => {
                         w.lost = Some((format!("{role} lost at t = {t:.2} s"), Instant::now()));
                     }
                     Some(("agent", id)) if running => {
-                        bar.println(format!("agent {id} {} at t = {t:.2} s", if up { "up" } else { "lost" }));
+                        say(bar, format!("agent {id} {} at t = {t:.2} s", if up { "up" } else { "lost" }));
                     }
                     _ => {}
                 }
@@ -170,10 +245,16 @@ pub(super) async fn watch(
                     break Some(f);
                 }
             }
-            Event::Stop if w.summary_at.is_none() => {
+            // Stopped by the user: the roles were told to stop, and the coordinator's
+            // summary so far (its targets and metrics) is worth a moment's wait.
+            Event::Stop if w.summary_at.is_none() && !interrupted => {
                 interrupted = true;
-                break Some(format!("interrupted by the user at t = {:.2} s", recorder.last_frame_time_s));
+                if stop_grace.is_zero() {
+                    break Some(format!("interrupted by the user at t = {:.2} s", recorder.last_frame_time_s));
+                }
+                w.stopped_until = Some(Instant::now() + stop_grace);
             }
+            Event::Stop if w.summary_at.is_none() => {}
             Event::Stop => break None,
         }
     };
@@ -183,7 +264,7 @@ pub(super) async fn watch(
         (Some(a), None) => a.elapsed().as_secs_f64(),
         _ => 0.0,
     };
-    Ok(Watched { failure, wall_s, interrupted })
+    Ok(Watched { failure, wall_s, interrupted, forged: w.forged })
 }
 
 /// How a watch ended.
@@ -194,4 +275,6 @@ pub(super) struct Watched {
     pub wall_s: f64,
     /// Stopped by the user ([`Event::Stop`]) before the summary.
     pub interrupted: bool,
+    /// What was refused as forged.
+    pub forged: Forgeries,
 }

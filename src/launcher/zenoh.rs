@@ -29,11 +29,15 @@ fn scheduled_restarts(sc: &Scenario, robot: u32) -> usize {
     sc.faults.crashes.iter().filter(|c| c.robot == robot && c.restart_s.is_some()).count()
 }
 
-fn role_args(keys_run: &str, endpoint: &str, zcfg: &Option<PathBuf>, realtime: bool) -> Vec<String> {
+fn role_args(keys_run: &str, endpoint: &str, opts: &RunOptions, realtime: bool) -> Vec<String> {
     let mut a = vec!["--run".into(), keys_run.into(), "--connect".into(), endpoint.into()];
-    if let Some(c) = zcfg {
+    if let Some(c) = &opts.zenoh_config {
         a.push("--zenoh-config".into());
         a.push(c.display().to_string());
+    }
+    if let Some(d) = &opts.pki {
+        a.push("--pki".into());
+        a.push(d.display().to_string());
     }
     if realtime {
         a.push("--realtime".into());
@@ -119,10 +123,47 @@ pub(super) async fn run(
 ) -> Result<Ran, LaunchError> {
     let run = keys.run();
     let endpoint = match &opts.listen {
-        Some(e) => e.clone(),
+        Some(e) => {
+            check_listen(e, opts)?;
+            e.clone()
+        }
+        None if opts.pki.is_some() => free_loopback_endpoint()?.replace("tcp/", "tls/"),
         None => free_loopback_endpoint()?,
     };
-    let bus_opts = BusOptions { endpoints: vec![endpoint.clone()], config_file: opts.zenoh_config.clone() };
+    if let Some(d) = &opts.pki {
+        for role in ["router", "coordinator", "simulator"]
+            .iter()
+            .map(|r| r.to_string())
+            .chain((0..sc.robots.len()).map(|i| format!("agent-{i}")))
+        {
+            if !crate::pki::config_path(d, &role).is_file() {
+                return Err(LaunchError::Input(format!(
+                    "--pki {}: no {role}.json5 (`pushswarm certs --robots {}` makes every role's)",
+                    d.display(),
+                    sc.robots.len()
+                )));
+            }
+        }
+    }
+    // A run without a PKI has a key of its own: its roles act only on messages tagged
+    // with it ([`protocol::auth`]); with a PKI the router's access control decides.
+    let secret = match (&opts.pki, &opts.run_key) {
+        (Some(_), _) => None,
+        (None, Some(k)) => Some(k.clone()),
+        (None, None) => Some(protocol::auth::RunKey::generate()),
+    };
+    let keyed = keys.clone().with_secret(secret.clone());
+    let keys = &keyed;
+    let bus_opts = BusOptions {
+        endpoints: vec![endpoint.clone()],
+        config_file: opts.zenoh_config.clone(),
+        frame_limit: Some(protocol::keys::frame_bound(sc.robots.len() + sc.objects.len())),
+        ..Default::default()
+    };
+    let identity = |role: &str| match &opts.pki {
+        Some(d) => bus_opts.clone().with_pki(d, role),
+        None => bus_opts.clone(),
+    };
     let out = scenario_copy.parent().unwrap_or(Path::new("."));
     let plant = Plant::of(opts, sc, out)?;
     if plant.is_lab() && opts.in_process {
@@ -133,22 +174,26 @@ pub(super) async fn run(
     let realtime = opts.realtime || plant.is_lab();
     let clock = if realtime { Clock::Realtime } else { Clock::Lockstep };
 
-    let router = bus::router(&bus_opts).await.map_err(other("router"))?;
+    let router = bus::router(&identity("router")).await.map_err(other("router"))?;
     // The recorder subscribes on the router's own session: every message reaches it
     // without a second hop over loopback TCP (and the router's links carry a quarter
     // fewer messages per tick).
     let rec_session = router.clone();
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
     let (stop_roles, stop) = tokio::sync::watch::channel(false);
-    let roles_handle = Roles { tx: tx.clone(), stop, running: Default::default() };
-    // Ctrl-C, SIGTERM or SIGHUP: the watch ends as interrupted, the roles are stopped.
+    let stop_roles = std::sync::Arc::new(stop_roles);
+    let env = secret.as_ref().map(|k| k.to_hex());
+    let roles_handle = Roles { tx: tx.clone(), stop, running: Default::default(), env };
+    // Ctrl-C, SIGTERM or SIGHUP: the roles are stopped (the coordinator publishes its
+    // summary so far), and the watch ends as interrupted.
     let signals = crate::roles::on_stop_signal({
-        let tx = tx.clone();
+        let (tx, stop_roles) = (tx.clone(), stop_roles.clone());
         move || {
+            let _ = stop_roles.send(true);
             let _ = tx.send(Event::Stop);
         }
     });
-    let _rec_sub = bus::forward(&rec_session, keys.all(), tx.clone(), Event::Sample)
+    let _rec_sub = bus::forward(&rec_session, keys, keys.all(), tx.clone(), Event::Sample)
         .await
         .map_err(other("recorder subscription"))?;
     let _alive_sub = bus::forward_liveliness(&rec_session, keys.all_alive(), tx.clone(), Event::Alive)
@@ -161,10 +206,22 @@ pub(super) async fn run(
         Some(e) => e.clone(),
         None => std::env::current_exe().map_err(other("cannot find the pushswarm executable"))?,
     };
-    let common = role_args(run, &endpoint, &opts.zenoh_config, realtime);
+    let common = role_args(run, &endpoint, opts, realtime);
+    if opts.insecure {
+        if let Some(k) = &secret {
+            let path = out.join("run.key");
+            write_secret(&path, &k.to_hex())?;
+            eprintln!(
+                "--insecure: anyone on the network of {endpoint} can read this run; roles from other hosts join with \
+                 {}=$(cat {}) in their environment",
+                protocol::auth::ENV,
+                path.display()
+            );
+        }
+    }
     if opts.in_process {
         processes = 1;
-        spawn_in_process(sc, keys, &bus_opts, clock, &tx).await?;
+        spawn_in_process(sc, keys, &identity, clock, &tx).await?;
     } else {
         processes = 3 + n as u32 + u32::from(matches!(plant, Plant::VirtualLab { .. }));
         spawn_processes(&exe, &common, sc, scenario_copy, &plant, &roles_handle)?;
@@ -179,13 +236,13 @@ pub(super) async fn run(
     let mut ended = 0usize;
     // Coordinator, simulator and one agent per robot, in any layout (and each restart).
     let mut roles = 2 + n + usize::from(matches!(plant, Plant::VirtualLab { .. }));
-    let watched = watch(&mut rx, &mut recorder, keys, &bar, wall_limit, |w, t, name, r| {
+    let watched = watch(&mut rx, &mut recorder, keys, &bar, wall_limit, TERM_GRACE, |w, t, name, r| {
         ended += 1;
         let agent = name.strip_prefix("agent ").and_then(|i| i.parse::<u32>().ok());
         match (r, agent) {
             // A crash the scenario schedules is no failure, even with --fail-fast.
             (Err(e), Some(id)) if w.summary_at.is_none() && (!opts.fail_fast || scheduled_crash(sc, id)) => {
-                bar.println(format!("agent {id} ended: {e}; the run goes on without it"));
+                super::watch::say(&bar, format!("agent {id} ended: {e}; the run goes on without it"));
                 if let Some(left) = restarts_left.get_mut(id as usize).filter(|l| **l > 0) {
                     *left -= 1;
                     spawn_agent(&exe, &common, id, &roles_handle)?;
@@ -240,7 +297,14 @@ pub(super) async fn run(
     drop(_alive_sub);
     drop(rec_session);
     drop(router);
-    Ok(Ran { recorder, failure: watched.failure, wall_s: watched.wall_s, processes, interrupted: watched.interrupted })
+    Ok(Ran {
+        recorder,
+        failure: watched.failure,
+        wall_s: watched.wall_s,
+        processes: Some(processes),
+        interrupted: watched.interrupted,
+        forged: watched.forged,
+    })
 }
 
 /// Where the role processes report their ends, and how they are told to stop.
@@ -252,6 +316,8 @@ struct Roles {
     stop: tokio::sync::watch::Receiver<bool>,
     /// One clone per role process still running (its waiting task holds it).
     running: std::sync::Arc<()>,
+    /// The run's key for the role processes' environment ([`protocol::auth::ENV`]).
+    env: Option<String>,
 }
 
 impl Roles {
@@ -291,6 +357,10 @@ fn spawn_role(exe: &Path, name: String, args: Vec<String>, roles: &Roles) -> Res
         // only, unless the user asked for more.
         .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn,zenoh=error".into()))
         .kill_on_drop(true);
+    match &roles.env {
+        Some(k) => cmd.env(protocol::auth::ENV, k),
+        None => cmd.env_remove(protocol::auth::ENV),
+    };
     #[cfg(unix)]
     cmd.process_group(0);
     let mut child = cmd.spawn().map_err(other(&format!("cannot start {name}")))?;
@@ -378,19 +448,19 @@ fn spawn_processes(
 async fn spawn_in_process(
     sc: &Scenario,
     keys: &Keys,
-    bus_opts: &BusOptions,
+    identity: &impl Fn(&str) -> BusOptions,
     clock: Clock,
     tx: &mpsc::UnboundedSender<Event>,
 ) -> Result<(), LaunchError> {
     let report = |tx: &mpsc::UnboundedSender<Event>, name: String, r: Result<(), String>| {
         let _ = tx.send(Event::RoleEnded(name, r));
     };
-    let s = bus::client(bus_opts).await.map_err(other("coordinator session"))?;
+    let s = bus::client(&identity("coordinator")).await.map_err(other("coordinator session"))?;
     let (k, scn, t) = (keys.clone(), sc.clone(), tx.clone());
     tokio::spawn(async move {
         report(&t, "coordinator".into(), coordinator_node::run(s, k, scn).await.map(|_| ()).map_err(|e| e.to_string()))
     });
-    let s = bus::client(bus_opts).await.map_err(other("simulator session"))?;
+    let s = bus::client(&identity("simulator")).await.map_err(other("simulator session"))?;
     let (k, scn, t) = (keys.clone(), sc.clone(), tx.clone());
     tokio::spawn(async move {
         report(
@@ -400,7 +470,8 @@ async fn spawn_in_process(
         )
     });
     for i in 0..sc.robots.len() as u32 {
-        let (k, t, o, mut restarts) = (keys.clone(), tx.clone(), bus_opts.clone(), scheduled_restarts(sc, i));
+        let (k, t, o, mut restarts) =
+            (keys.clone(), tx.clone(), identity(&format!("agent-{i}")), scheduled_restarts(sc, i));
         tokio::spawn(async move {
             // A crash by the schedule ends this session (its token goes); a restart is a
             // fresh agent on a fresh session.
@@ -423,4 +494,47 @@ async fn spawn_in_process(
         });
     }
     Ok(())
+}
+
+/// Whether `endpoint` (`tcp/HOST:PORT`, `tls/...`) listens on loopback only.
+fn loopback_only(endpoint: &str) -> bool {
+    let addr = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
+    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h).trim_start_matches('[').trim_end_matches(']');
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
+/// `--listen` beyond loopback needs a PKI, or `--insecure` said out loud.
+fn check_listen(endpoint: &str, opts: &RunOptions) -> Result<(), LaunchError> {
+    if loopback_only(endpoint) || opts.pki.is_some() || opts.insecure || opts.zenoh_config.is_some() {
+        return Ok(());
+    }
+    Err(LaunchError::Input(format!(
+        "--listen {endpoint} lets other hosts join the run: give the lab's PKI (--pki DIR, from `pushswarm certs`), \
+         or --insecure to run it without one (anyone on that network can then read every message)"
+    )))
+}
+
+/// Writes a secret readable by this user only.
+fn write_secret(path: &Path, text: &str) -> Result<(), LaunchError> {
+    std::fs::write(path, text).map_err(other(&format!("cannot write {}", path.display())))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))
+            .map_err(other(&format!("cannot restrict {}", path.display())))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn loopback_endpoints_are_told_apart() {
+        for e in ["tcp/127.0.0.1:7447", "tls/localhost:1", "tcp/[::1]:7447", "tcp/127.3.2.1:9"] {
+            assert!(super::loopback_only(e), "{e}");
+        }
+        for e in ["tcp/0.0.0.0:7447", "tls/10.0.0.1:7447", "tcp/[::]:7447", "tcp/lab-pc:7447"] {
+            assert!(!super::loopback_only(e), "{e}");
+        }
+    }
 }

@@ -16,7 +16,9 @@
 //! the newest density (`state`), then declares its liveliness token; the simulator waits
 //! for it from the next frame on, so an agent started late or restarted is answering
 //! within a tick of its token. It ends on the run's summary, on its scheduled crash
-//! (`[faults]`), or when the coordinator or the simulator goes without a summary.
+//! (`[faults]`), or when the coordinator or the simulator stays gone for
+//! [`REJOIN_PATIENCE`]; gone for less (this agent paused, or its host cut off), it holds
+//! and goes on when they are back.
 
 use super::{Clock, STARTUP_PATIENCE};
 use crate::bus::{self, Error};
@@ -28,11 +30,29 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::mpsc::UnboundedSender;
 use zenoh::pubsub::Publisher;
-use zenoh::{Session, Wait};
+use zenoh::Session;
 
-/// How long an agent waits for the summary after the coordinator or the simulator went
-/// (at a run's normal end the summary is already on its way).
-const LOSS_GRACE: Duration = Duration::from_secs(2);
+/// How long an agent holds after the coordinator or the simulator went (as the agent sees
+/// it: its own link may be what is down) before it ends as lost; at a run's normal end
+/// the summary comes first.
+pub const REJOIN_PATIENCE: Duration = Duration::from_secs(30);
+
+/// Which of the coordinator and the simulator the agent cannot see.
+#[derive(Default)]
+struct Gone([bool; 2]);
+
+impl Gone {
+    fn any(&self) -> bool {
+        self.0[0] || self.0[1]
+    }
+    fn why(&self) -> String {
+        match self.0 {
+            [true, true] => "coordinator and simulator lost".into(),
+            [true, false] => "coordinator lost".into(),
+            _ => "simulator lost".into(),
+        }
+    }
+}
 
 /// Why an agent's run ended.
 #[derive(Debug)]
@@ -58,6 +78,7 @@ struct State {
     status: Publisher<'static>,
     rejects: Arc<RejectCounter>,
     done: UnboundedSender<End>,
+    keys: Keys,
 }
 
 impl State {
@@ -115,9 +136,9 @@ impl State {
 
     fn publish(&mut self, a: Answer) {
         self.answered += 1;
-        let mut r = self.cmd.put(encode(&a.cmd)).wait();
+        let mut r = bus::put(&self.keys, &self.cmd, encode(&a.cmd));
         if let (Ok(()), Some(st)) = (&r, &a.status) {
-            r = self.status.put(encode(st)).wait();
+            r = bus::put(&self.keys, &self.status, encode(st));
         }
         if let Err(e) = r {
             let _ = self.done.send(End::Failed(format!("cannot publish: {e}")));
@@ -128,19 +149,14 @@ impl State {
 /// Asks the coordinator for the task in force and the newest density; `None` if it
 /// does not answer within a few seconds (the task heartbeat then brings the task).
 async fn fetch_state(s: &Session, keys: &Keys, rejects: &RejectCounter) -> Option<TaskState> {
-    let replies = s.get(keys.state()).timeout(Duration::from_secs(5)).await.ok()?;
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            return rejects.decode::<TaskState>(&keys.state(), &sample.payload().to_bytes());
-        }
-    }
-    None
+    let bytes = bus::get_authentic(s, keys, &keys.state(), Duration::from_secs(5)).await.ok()??;
+    rejects.decode::<TaskState>(&keys.state(), &bytes)
 }
 
 /// Runs robot `id`'s agent until the run ends for it; returns why, with the ticks it
 /// answered.
 pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, u64), Error> {
-    let scenario = bus::fetch_scenario(&s, &keys.scenario(), STARTUP_PATIENCE).await?;
+    let scenario = bus::fetch_scenario(&s, &keys, STARTUP_PATIENCE).await?;
     if id as usize >= scenario.robots.len() {
         return Err(format!(
             "robot {id} is not in scenario {:?}, which has {} robots",
@@ -164,6 +180,7 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
         status: bus::publisher(&s, keys.status(id)).await?,
         rejects: rejects.clone(),
         done: done_tx.clone(),
+        keys: keys.clone(),
     }));
     let (worker_state, worker_rejects) = (state.clone(), rejects.clone());
     std::thread::Builder::new().name(format!("agent-{id}-worker")).spawn(move || {
@@ -178,18 +195,22 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
             }
         }
     })?;
-    let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
-    let _tasks = bus::dispatch(&s, keys.task(), state.clone(), State::on_task).await?;
+    let _frames = bus::dispatch(&s, &keys, keys.frame(), state.clone(), State::on_frame).await?;
+    let _tasks = bus::dispatch(&s, &keys, keys.task(), state.clone(), State::on_task).await?;
     // Lockstep frames carry their tick's density; only a real-time agent listens for it.
     let _densities = match clock {
-        Clock::Realtime => Some(bus::dispatch(&s, keys.density(), state.clone(), State::on_density).await?),
+        Clock::Realtime => Some(bus::dispatch(&s, &keys, keys.density(), state.clone(), State::on_density).await?),
         Clock::Lockstep => None,
     };
     // Only a summary of this run that decodes ends the agent.
-    let (summary_rejects, summary_done, run) = (rejects.clone(), done_tx.clone(), keys.run().to_string());
+    let (summary_rejects, summary_done, run, k) =
+        (rejects.clone(), done_tx.clone(), keys.run().to_string(), keys.clone());
     let _summary = s
         .declare_subscriber(keys.summary())
         .callback(move |sample| {
+            if !bus::authentic(&k, &sample) {
+                return;
+            }
             let key = sample.key_expr().as_str();
             if let Some(sm) = summary_rejects.decode::<RunSummary>(key, &sample.payload().to_bytes()) {
                 if sm.run == run {
@@ -200,9 +221,10 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
             }
         })
         .await?;
-    // The coordinator and the simulator: their going ends the run.
-    let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<(String, bool)>();
-    let _alive = bus::forward_liveliness(&s, keys.all_alive(), lost_tx, |k, up| (k, up)).await?;
+    // The coordinator and the simulator: while either is gone the agent holds (its robot
+    // is stopped by the world's side); back within [`REJOIN_PATIENCE`], it goes on.
+    let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<(String, bus::Token)>();
+    let _alive = bus::forward_liveliness(&s, keys.all_alive(), lost_tx, |k, t| (k, t)).await?;
     if let Some(st) = fetch_state(&s, &keys, &rejects).await {
         let mut g = state.lock().map_err(|_| "agent state poisoned")?;
         let _ = g.inbox.task(st.task);
@@ -212,22 +234,35 @@ pub async fn run(s: Session, keys: Keys, id: u32, clock: Clock) -> Result<(End, 
     }
     let _token = s.liveliness().declare_token(keys.alive("agent", &id.to_string())).await?;
 
-    // After the coordinator or the simulator went: why, and a deadline for the summary.
-    let mut lost: Option<String> = None;
+    // The coordinator or the simulator gone: which, and when the agent gives up.
+    let mut gone = Gone::default();
     let give_up = tokio::time::sleep(Duration::from_secs(u64::from(u32::MAX)));
     tokio::pin!(give_up);
     let end = loop {
         tokio::select! {
             e = done_rx.recv() => break e.unwrap_or(End::Failed("the agent's channel closed".into())),
-            Some((k, up)) = lost_rx.recv() => {
-                if let Some((role @ ("coordinator" | "simulator"), _)) = keys.parse_alive(&k) {
-                    if !up && lost.is_none() {
-                        lost = Some(format!("{role} lost"));
-                        give_up.as_mut().reset(tokio::time::Instant::now() + LOSS_GRACE);
+            Some((k, t)) = lost_rx.recv() => {
+                let role = match keys.parse_alive(&k) {
+                    Some(("coordinator", "0")) => 0,
+                    Some(("simulator", "0")) => 1,
+                    _ => continue,
+                };
+                let was = gone.any();
+                match t {
+                    bus::Token::Up => gone.0[role] = false,
+                    bus::Token::Down => gone.0[role] = true,
+                    bus::Token::Refuted => continue,
+                }
+                match (was, gone.any()) {
+                    (false, true) => {
+                        tracing::warn!("agent {id}: {}; holding for up to {REJOIN_PATIENCE:?}", gone.why());
+                        give_up.as_mut().reset(tokio::time::Instant::now() + REJOIN_PATIENCE);
                     }
+                    (true, false) => tracing::info!("agent {id}: the coordinator and the simulator are back"),
+                    _ => {}
                 }
             }
-            () = &mut give_up, if lost.is_some() => break End::Lost(lost.take().unwrap_or_default()),
+            () = &mut give_up, if gone.any() => break End::Lost(gone.why()),
         }
     };
     let answered = state.lock().map_err(|_| "agent state poisoned")?.answered;

@@ -181,7 +181,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, lab: Lab, opts: Opt
     };
     let stats_pub = bus::publisher(&s, keys.sim_stats()).await?;
     result?;
-    stats_pub.put(encode(&stats)).await?;
+    bus::put_async(&keys, &stats_pub, encode(&stats)).await?;
     Ok(stats)
 }
 
@@ -193,10 +193,13 @@ async fn serve(
     shared: Arc<Mutex<Shared>>,
 ) -> Result<(), Error> {
     let wake = Arc::new(Notify::new());
-    let (t, w) = (shared.clone(), wake.clone());
+    let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
     let _cmds = s
         .declare_subscriber(keys.all_cmds())
         .callback(move |sample| {
+            if !bus::authentic(&k, &sample) {
+                return;
+            }
             let mut g = lock(&t);
             let now = g.now();
             if let Some(r) = g.core.on_command(sample.key_expr().as_str(), &sample.payload().to_bytes(), now) {
@@ -206,36 +209,46 @@ async fn serve(
             w.notify_one();
         })
         .await?;
-    let (t, w) = (shared.clone(), wake.clone());
+    let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
     let _acks = s
         .declare_subscriber(keys.tick())
         .callback(move |sample| {
+            if !bus::authentic(&k, &sample) {
+                return;
+            }
             lock(&t).core.on_ack(sample.key_expr().as_str(), &sample.payload().to_bytes());
             w.notify_one();
         })
         .await?;
-    let (t, w) = (shared.clone(), wake.clone());
+    let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
     let _summary = s
         .declare_subscriber(keys.summary())
         .callback(move |sample| {
+            if !bus::authentic(&k, &sample) {
+                return;
+            }
             lock(&t).core.on_summary(sample.key_expr().as_str(), &sample.payload().to_bytes());
             w.notify_one();
         })
         .await?;
+    // Liveliness, each Delete checked with the router ([`bus::Token::Refuted`]).
+    let (alive_tx, mut alive_rx) = tokio::sync::mpsc::unbounded_channel();
+    let _alive = bus::forward_liveliness(s, keys.all_alive(), alive_tx, |k, t| (k, t)).await?;
     let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
-    let _alive = s
-        .liveliness()
-        .declare_subscriber(keys.all_alive())
-        .history(true)
-        .callback(move |sample| {
-            if let Some((role, id)) = k.parse_alive(sample.key_expr().as_str()) {
+    let apply_alive = tokio::spawn(async move {
+        while let Some((key, token)) = alive_rx.recv().await {
+            if token == bus::Token::Refuted {
+                continue;
+            }
+            if let Some((role, id)) = k.parse_alive(&key) {
                 let mut g = lock(&t);
                 let now = g.now();
-                g.core.on_alive(role, id, sample.kind() == zenoh::sample::SampleKind::Put, now);
+                g.core.on_alive(role, id, token == bus::Token::Up, now);
             }
             w.notify_one();
-        })
-        .await?;
+        }
+    });
+    let _apply_alive = super::AbortOnDrop(apply_alive);
     // Real time: a frame a slow subscriber cannot take is dropped (the next one
     // supersedes it), never waited for: the safety loop must not stall behind it.
     let frame_pub =
@@ -322,7 +335,7 @@ async fn serve(
             frame.map(|f| encode(&f))
         };
         if let (Some(bytes), Some(p)) = (out, &frame_pub) {
-            let _ = p.put(bytes).await;
+            let _ = bus::put_async(keys, p, bytes).await;
         }
         if started.elapsed() >= limit {
             return Err(format!("no summary from the coordinator after {:.0} s", limit.as_secs_f64()).into());

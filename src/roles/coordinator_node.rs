@@ -15,10 +15,11 @@ use protocol::{encode, Density, RunSummary, Scenario, TaskState};
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use zenoh::pubsub::Publisher;
-use zenoh::{Session, Wait};
+use zenoh::Session;
 
 struct State {
     c: Coordinator,
+    keys: Keys,
     task: Publisher<'static>,
     tick: Publisher<'static>,
     density: Publisher<'static>,
@@ -36,7 +37,7 @@ impl State {
     fn put_assignments(&self, t: &protocol::Task) -> zenoh::Result<()> {
         for a in t.assignments() {
             if let Some(p) = self.assign.get(a.robot as usize) {
-                p.put(encode(&a)).wait()?;
+                bus::put(&self.keys, p, encode(&a))?;
             }
         }
         Ok(())
@@ -57,17 +58,17 @@ impl State {
         // task before the ack, so agents hold it before the frame that needs it.
         let mut r = Ok(());
         if let Some(s) = &step.summary {
-            r = r.and(self.summary.put(encode(s)).wait());
+            r = r.and(bus::put(&self.keys, &self.summary, encode(s)));
         }
         if let Some(t) = &step.task {
-            r = r.and(self.task.put(encode(t)).wait());
+            r = r.and(bus::put(&self.keys, &self.task, encode(t)));
             r = r.and(self.put_assignments(t));
         }
         if let Some(d) = &step.ack.density {
-            r = r.and(self.density.put(encode(d)).wait());
+            r = r.and(bus::put(&self.keys, &self.density, encode(d)));
             self.last_density = Some(d.clone());
         }
-        r = r.and(self.tick.put(encode(&step.ack)).wait());
+        r = r.and(bus::put(&self.keys, &self.tick, encode(&step.ack)));
         self.last_seq = step.ack.seq;
         self.finish(r.map_err(|e| format!("cannot publish: {e}")), step.summary);
     }
@@ -93,11 +94,11 @@ impl State {
 pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummary, Error> {
     let n = scenario.robots.len();
     let scenario_json = serde_json::to_vec(&scenario)?;
+    let k = keys.clone();
     let _serve = s
         .declare_queryable(keys.scenario())
         .callback(move |q| {
-            let key = q.key_expr().clone();
-            if let Err(e) = q.reply(key, scenario_json.clone()).wait() {
+            if let Err(e) = bus::reply(&k, &q, scenario_json.clone()) {
                 tracing::warn!("cannot answer a scenario query: {e}");
             }
         })
@@ -109,6 +110,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     }
     let state = Arc::new(Mutex::new(State {
         c: Coordinator::new(scenario).with_run(keys.run()),
+        keys: keys.clone(),
         task: bus::publisher(&s, keys.task()).await?,
         tick: bus::publisher(&s, keys.tick()).await?,
         density: bus::publisher(&s, keys.density()).await?,
@@ -122,18 +124,19 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     let _serve_state = s
         .declare_queryable(keys.state())
         .callback(move |q| {
-            let reply = st.lock().map(|g| encode(&g.task_state()));
-            if let Ok(bytes) = reply {
-                if let Err(e) = q.reply(q.key_expr().clone(), bytes).wait() {
+            let reply = st.lock().map(|g| (encode(&g.task_state()), g.keys.clone()));
+            if let Ok((bytes, k)) = reply {
+                if let Err(e) = bus::reply(&k, &q, bytes) {
                     tracing::warn!("cannot answer a state query: {e}");
                 }
             }
         })
         .await?;
-    let _frames = bus::dispatch(&s, keys.frame(), state.clone(), State::on_frame).await?;
-    let _statuses = bus::dispatch(&s, keys.all_statuses(), state.clone(), State::on_status).await?;
+    let _frames = bus::dispatch(&s, &keys, keys.frame(), state.clone(), State::on_frame).await?;
+    let _statuses = bus::dispatch(&s, &keys, keys.all_statuses(), state.clone(), State::on_status).await?;
     let (tx, mut alive) = tokio::sync::mpsc::unbounded_channel();
-    let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, |k, up| (k, up)).await?;
+    // A Delete the router refutes changes nothing (a stranger's copy of a token).
+    let _alive = bus::forward_liveliness(&s, keys.all_alive(), tx, |k, t| (k, t)).await?;
     let _token = s.liveliness().declare_token(keys.alive("coordinator", "0")).await?;
 
     // Start when every agent and the simulator are up, so nobody misses the first task.
@@ -142,15 +145,16 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     let deadline = tokio::time::Instant::now() + STARTUP_PATIENCE;
     while agents.len() < n || !simulator {
         match tokio::time::timeout_at(deadline, alive.recv()).await {
-            Ok(Some((k, up))) => match keys.parse_alive(&k) {
-                Some(("agent", id)) => {
+            Ok(Some((_, bus::Token::Refuted))) => {}
+            Ok(Some((k, t))) => match (keys.parse_alive(&k), t == bus::Token::Up) {
+                (Some(("agent", id)), up) => {
                     if up {
                         agents.insert(id.to_string());
                     } else {
                         agents.remove(id);
                     }
                 }
-                Some(("simulator", _)) => simulator = up,
+                (Some(("simulator", "0")), up) => simulator = up,
                 _ => {}
             },
             Ok(None) => return Err("bus closed during start-up".into()),
@@ -167,23 +171,38 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
     {
         let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
         let task = g.c.initial_task();
-        g.task.put(encode(&task)).wait()?;
+        bus::put(&g.keys, &g.task, encode(&task))?;
         g.put_assignments(&task)?;
         let ack = g.c.initial_ack();
         if let Some(d) = &ack.density {
-            g.density.put(encode(d)).wait()?;
+            bus::put(&g.keys, &g.density, encode(d))?;
             g.last_density = Some(d.clone());
         }
-        g.tick.put(encode(&ack)).wait()?;
+        bus::put(&g.keys, &g.tick, encode(&ack))?;
     }
+    // Stopped from outside (SIGTERM from the launcher, Ctrl-C): the summary so far.
+    let stop = super::stop_signal();
+    tokio::pin!(stop);
+    let mut stopped = false;
     loop {
         tokio::select! {
+            () = &mut stop, if !stopped => {
+                stopped = true;
+                let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
+                let Some(s) = g.c.interrupted() else { continue };
+                bus::put(&g.keys, &g.summary, encode(&s)).map_err(|e| format!("cannot publish: {e}"))?;
+                return Err(format!("stopped: {}", s.reason).into());
+            }
             r = done_rx.recv() => return match r {
                 Some(Ok(summary)) => Ok(summary),
                 Some(Err(e)) => Err(e.into()),
                 None => Err("bus closed before the run ended".into()),
             },
-            Some((k, up)) = alive.recv() => {
+            Some((k, t)) = alive.recv() => {
+                if t == bus::Token::Refuted {
+                    continue;
+                }
+                let up = t == bus::Token::Up;
                 let mut g = state.lock().map_err(|_| "coordinator state poisoned")?;
                 match keys.parse_alive(&k) {
                     Some(("agent", id)) => {
@@ -191,9 +210,9 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario) -> Result<RunSummar
                             g.c.on_agent(id, up);
                         }
                     }
-                    Some(("simulator", _)) if !up => {
+                    Some(("simulator", "0")) if !up => {
                         if let Some(s) = g.c.simulator_lost() {
-                            let r = g.summary.put(encode(&s)).wait().map_err(|e| format!("cannot publish: {e}"));
+                            let r = bus::put(&g.keys, &g.summary, encode(&s)).map_err(|e| format!("cannot publish: {e}"));
                             g.finish(r, Some(s));
                         }
                     }

@@ -46,6 +46,15 @@ pub fn on_stop_signal(f: impl FnOnce() + Send + 'static) -> StopGuard {
     }))
 }
 
+/// Aborts its task when dropped (a role's helper task ends with the role).
+pub struct AbortOnDrop(pub tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
 /// Stops listening for [`stop_signal`] when dropped.
 pub struct StopGuard(tokio::task::JoinHandle<()>);
 

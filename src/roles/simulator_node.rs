@@ -40,11 +40,14 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         Arc::new(Mutex::new(Shared { sim: Simulator::new(&scenario, keys.clone(), clock), started: Instant::now() }));
     let wake = Arc::new(Notify::new());
     let sub = |key: String, f: fn(&mut Shared, &str, &[u8]) -> bool| {
-        let (t, w) = (shared.clone(), wake.clone());
+        let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
         let s = &s;
         async move {
             s.declare_subscriber(key)
                 .callback(move |sample| {
+                    if !bus::authentic(&k, &sample) {
+                        return;
+                    }
                     let go = t.lock().map(|mut g| f(&mut g, sample.key_expr().as_str(), &sample.payload().to_bytes()));
                     if go.unwrap_or(true) {
                         w.notify_one();
@@ -60,18 +63,21 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
     .await?;
     let _acks = sub(keys.tick(), |g, k, b| g.sim.on_ack(k, b)).await?;
     let _summary = sub(keys.summary(), |g, k, b| g.sim.on_summary(k, b)).await?;
+    // Liveliness, each Delete checked with the router ([`bus::Token::Refuted`]).
+    let (alive_tx, mut alive_rx) = tokio::sync::mpsc::unbounded_channel();
+    let _alive = bus::forward_liveliness(&s, keys.all_alive(), alive_tx, |k, t| (k, t)).await?;
     let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
-    let _alive = s
-        .liveliness()
-        .declare_subscriber(keys.all_alive())
-        .history(true)
-        .callback(move |sample| {
-            if let (Ok(mut g), Some((role, id))) = (t.lock(), k.parse_alive(sample.key_expr().as_str())) {
-                g.sim.on_alive(role, id, sample.kind() == zenoh::sample::SampleKind::Put);
+    let _apply_alive = super::AbortOnDrop(tokio::spawn(async move {
+        while let Some((key, token)) = alive_rx.recv().await {
+            if token == bus::Token::Refuted {
+                continue;
+            }
+            if let (Ok(mut g), Some((role, id))) = (t.lock(), k.parse_alive(&key)) {
+                g.sim.on_alive(role, id, token == bus::Token::Up);
             }
             w.notify_one();
-        })
-        .await?;
+        }
+    }));
     let frame_pub = bus::publisher(&s, keys.frame()).await?;
     let stats_pub = bus::publisher(&s, keys.sim_stats()).await?;
     let _token = s.liveliness().declare_token(keys.alive("simulator", "0")).await?;
@@ -116,7 +122,7 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
             let now = g.now();
             (g.sim.tick(), g.sim.frame(now))
         };
-        frame_pub.put(encode(&frame)).await?;
+        bus::put_async(&keys, &frame_pub, encode(&frame)).await?;
         match clock {
             Clock::Lockstep => loop {
                 {
@@ -164,6 +170,6 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
         step_ms.push(s0.elapsed().as_secs_f64() * 1e3);
     }
     let stats = shared.lock().map_err(|_| "poisoned")?.sim.stats(t0.elapsed().as_secs_f64(), &mut rtt, &mut step_ms);
-    stats_pub.put(encode(&stats)).await?;
+    bus::put_async(&keys, &stats_pub, encode(&stats)).await?;
     Ok(stats)
 }
