@@ -6,8 +6,10 @@
 //! session's certificate common name is its subject, and each role may put, reply and
 //! declare liveliness only on its own keys, for any run name; everything else is denied.
 //! Every lab session may subscribe, query and watch liveliness (the recorder and a
-//! viewer do nothing else). Peer routers (a robot host's router joined to the lab PC's)
-//! relay their agents' keys: each router enforces the same list on its own clients.
+//! viewer do nothing else). Routers joined to each other (a robot host's router and the
+//! lab PC's) relay every key, each enforcing the same list on its own clients: the
+//! router's certificate is trusted with the whole run, so it belongs only on the hosts
+//! that run a router.
 //!
 //! Certificates are made with rcgen (ECDSA P-256, the lab's CA signing every role's).
 //! The CA's private key is not written: a lab that needs more robots makes a new PKI.
@@ -176,8 +178,12 @@ pub fn access_control(robots: u32) -> Value {
         ),
         rule("coordinator-serve", &ingress, &["declare_queryable", "reply"], &keys(&["scenario", "state"])),
         rule("coordinator-alive", &ingress, &["liveliness_token"], &keys(&["alive/coordinator/*"])),
-        rule("relay-put", &ingress, &["put"], &keys(&["robot/*/cmd", "robot/*/status"])),
-        rule("relay-alive", &ingress, &["liveliness_token"], &keys(&["alive/agent/*"])),
+        rule(
+            "relay",
+            &ingress,
+            &["put", "reply", "liveliness_token", "declare_queryable"],
+            &["pushswarm/**".to_string()],
+        ),
     ];
     let mut subjects = vec![
         json!({ "id": "lab" }),
@@ -189,7 +195,7 @@ pub fn access_control(robots: u32) -> Value {
         json!({ "rules": ["read", "deliver"], "subjects": ["lab"] }),
         json!({ "rules": ["world-put", "world-alive"], "subjects": ["world"] }),
         json!({ "rules": ["coordinator-put", "coordinator-serve", "coordinator-alive"], "subjects": ["coordinator"] }),
-        json!({ "rules": ["relay-put", "relay-alive"], "subjects": ["router"] }),
+        json!({ "rules": ["relay"], "subjects": ["router"] }),
     ];
     for i in 0..robots {
         let id = format!("agent-{i}");
@@ -217,5 +223,6 @@ fn router_config(dir: &Path, robots: u32, lease_s: f64) -> Value {
         "transport": tls(dir, "router", lease_s),
         "access_control": access_control(robots),
         "low_pass_filter": crate::session::low_pass_filter(None),
+        "qos": { "network": crate::session::no_blocking_egress() },
     })
 }

@@ -113,7 +113,24 @@ pub fn router_config(opts: &BusOptions) -> Result<zenoh::Config, String> {
         "low_pass_filter",
         &serde_json::to_string(&low_pass_filter(opts.frame_limit)).map_err(|e| e.to_string())?,
     )?;
+    set(&mut c, "qos/network", &serde_json::to_string(&no_blocking_egress()).map_err(|e| e.to_string())?)?;
     Ok(c)
+}
+
+/// The router drops, rather than waits for, a message that a session's full queue
+/// cannot take: one subscriber that stops reading (a stranger's, a stalled process)
+/// must not hold every other session's traffic back, which a blocking put across the
+/// router does (each tick waiting out `wait_before_close` for it). The roles' own
+/// links never fill their queues in a run; a role that stalls that long loses the
+/// messages it did not read, and the lockstep times out for its robot alone.
+pub fn no_blocking_egress() -> serde_json::Value {
+    serde_json::json!([{
+        "id": "no-blocking-egress",
+        "messages": ["put", "delete"],
+        "flows": ["egress"],
+        "key_exprs": ["pushswarm/**"],
+        "overwrite": { "congestion_control": "drop" },
+    }])
 }
 
 /// Zenoh's low-pass filter for a run's router: every message larger than its key ever
@@ -123,7 +140,10 @@ pub fn low_pass_filter(frame_limit: Option<usize>) -> serde_json::Value {
     let mut rules: Vec<serde_json::Value> = protocol::keys::PAYLOAD_LIMITS
         .iter()
         .map(|(kind, limit)| {
-            let limit = if *kind == "frame" { frame_limit.unwrap_or(*limit) } else { *limit };
+            let limit = match *kind {
+                "frame" | "sim_stats" => frame_limit.unwrap_or(*limit),
+                _ => *limit,
+            };
             let messages = if ["scenario", "state"].contains(kind) { vec!["reply"] } else { vec!["put"] };
             serde_json::json!({
                 "id": format!("size-{}", kind.replace("/*", "")),

@@ -108,6 +108,12 @@ async fn wait_for_time(s: &zenoh::Session, run: &str, time_s: f64) {
     panic!("run {run} never reached t = {time_s} s");
 }
 
+/// The run key every launched run of these tests has: an agent started by hand, and the
+/// strays' sender, hold it as an insider would.
+fn run_key() -> protocol::auth::RunKey {
+    protocol::auth::RunKey::from_hex(&"5a".repeat(32)).unwrap()
+}
+
 /// Starts scenario `path` in `layout` under run name `run`, its router on a free
 /// loopback port; returns the launch, a session on the router and its endpoint.
 async fn launch(
@@ -121,6 +127,7 @@ async fn launch(
     let mut opts = options(path, &dir.join(run), layout);
     opts.listen = Some(endpoint.clone());
     opts.run = Some(run.into());
+    opts.run_key = Some(run_key());
     let launched = tokio::spawn(pushswarm::run(opts));
     let s = observer(&endpoint).await;
     (launched, s, endpoint)
@@ -205,9 +212,14 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
         (key("summary"), json(summary)),
     ]);
     // Sent as the run's own traffic is (never dropped under load), so that every stray
-    // reaches every subscriber and the counts are exact.
+    // reaches every subscriber and the counts are exact; tagged with the run's key, as
+    // an insider's bad messages would be, so that they reach the decoders (a stranger's
+    // untagged ones are refused before: tests/trust.rs). The 1 MB payload is over every
+    // key's bound and is dropped undecoded.
+    let key_of_run = run_key();
     for (k, b) in &strays {
-        s.put(k, b.clone()).congestion_control(zenoh::qos::CongestionControl::Block).await.unwrap();
+        let tag = key_of_run.tag(k, b).to_vec();
+        s.put(k, b.clone()).attachment(tag).congestion_control(zenoh::qos::CongestionControl::Block).await.unwrap();
     }
     let o = launched.await.unwrap().unwrap();
     assert!(o.summary.success, "{:?}", o.summary);
@@ -218,10 +230,11 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
     assert!(fc == fd, "strays changed the frames: {} / {}", fc.len(), fd.len());
     assert_eq!(o.stats.as_ref().unwrap().final_objects, clean.stats.as_ref().unwrap().final_objects);
 
-    // Counted where they landed, by reason: 6 malformed payloads on each key.
+    // Counted where they landed, by reason: 5 malformed payloads on each key (the sixth,
+    // 1 MB, is over every key's bound: the router drops it, and no role sees it).
     let r = |pairs: &[(Reject, u64)]| -> Rejections { pairs.iter().copied().collect() };
     let sim = r(&[
-        (Reject::Malformed, 18), // cmd, tick, summary
+        (Reject::Malformed, 15), // cmd, tick, summary
         (Reject::WrongKey, 1),
         (Reject::UnknownRobot, 1),
         (Reject::StaleSeq, 2), // a command and an acknowledgement of old ticks
@@ -233,7 +246,7 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
     // Lockstep agents take each tick's density from its frame: they do not listen on
     // `density`, so its strays reach no agent.
     let agents = r(&[
-        (Reject::Malformed, 18), // frame, task, summary
+        (Reject::Malformed, 15), // frame, task, summary
         (Reject::StaleSeq, 1),   // a frame of an old tick
         (Reject::FutureSeq, 1),
         (Reject::UnknownTaskVersion, 2),
@@ -243,10 +256,10 @@ async fn stray_messages_change_no_frame_and_are_counted_by_reason() {
         let last = topic(&o, &format!("/robot/{id}/status")).pop().unwrap();
         let st: AgentStatus = protocol::decode(&last).unwrap();
         assert_eq!(st.rejected_by_reason, agents, "agent {id}'s count");
-        assert_eq!(st.rejected_messages, 23);
+        assert_eq!(st.rejected_messages, 20);
     }
     let coordinator = r(&[
-        (Reject::Malformed, 12), // frame, status
+        (Reject::Malformed, 10), // frame, status
         (Reject::StaleSeq, 1),
         (Reject::FutureSeq, 1),
         (Reject::WrongKey, 1),
@@ -306,6 +319,7 @@ async fn a_killed_agent_started_again_by_hand_rejoins() {
     // As a user would: the same command line on any host that reaches the router.
     let mut again = std::process::Command::new(env!("CARGO_BIN_EXE_pushswarm"))
         .args(["agent", "--id", "5", "--run", run, "--connect", &endpoint])
+        .env(protocol::auth::ENV, run_key().to_hex())
         .spawn()
         .unwrap();
     let o = launched.await.unwrap().unwrap();

@@ -127,14 +127,18 @@ pub fn frame_bound(bodies: usize) -> usize {
 /// ([`crate::scenario::schema`]) with room to spare. The router drops larger messages
 /// (its low-pass filter) and every role drops them undecoded ([`max_payload`]), so a
 /// stranger's large messages reach no role. The frame's bound is the largest scenario's
-/// ([`frame_bound`]); a run's router applies its own scenario's.
+/// ([`frame_bound`]); a run's router applies its own scenario's to frames and to the
+/// simulator's report.
 pub const PAYLOAD_LIMITS: [(&str, usize); 12] = [
     ("frame", 16 * 1024 + 1200 * 1100),
-    ("sim_stats", 256 * 1024),
-    ("task", 256 * 1024),
+    // The simulator's report at the end: every body's final pose, as a frame.
+    ("sim_stats", 16 * 1024 + 1200 * 1100),
+    // A swarm task lists its (at most 500) targets.
+    ("task", 64 * 1024),
     ("density", 16 * 1024),
     ("tick", 4 * 1024),
-    ("summary", 256 * 1024),
+    // A target result per target, the metrics, the agents' events.
+    ("summary", 128 * 1024),
     ("targets", 64 * 1024),
     ("assign/*", 16 * 1024),
     ("robot/*/cmd", 4 * 1024),
