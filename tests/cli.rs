@@ -121,6 +121,9 @@ fn ctrl_c_is_130_writes_the_outputs_and_stops_every_process() {
     assert_eq!((s["interrupted"].as_bool(), s["success"].as_bool()), (Some(true), Some(false)), "{s}");
     assert!(s["reason"].as_str().unwrap().contains("interrupted by the user"), "{s}");
     assert!(s["ticks"].as_u64().unwrap() > 0);
+    // The coordinator's summary so far: every target, and the metrics of the moment.
+    assert_eq!(s["targets"].as_array().map(Vec::len), Some(6), "{s}");
+    assert!(s["metrics"]["targets_reached"].is_u64(), "{s}");
     let frames = pushswarm::recorder::read_topic(&out.join("run.mcap"), "/frame").unwrap();
     assert!(!frames.is_empty(), "run.mcap is complete and holds the frames so far");
     assert!(out.join("trajectories.svg").exists());

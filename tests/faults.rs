@@ -358,6 +358,16 @@ async fn killing_the_pusher_the_coordinator_or_the_simulator_ends_the_run_as_fai
         assert!(killed_at.elapsed() < Duration::from_secs(15), "{run}: {:?} to end", killed_at.elapsed());
         assert!(!o.summary.success, "{run}");
         assert!(o.summary.reason.contains(why), "{run}: {}", o.summary.reason);
+        if run != "kill-pusher" {
+            // A role the run needs is lost: exit 3.
+            assert_eq!(o.exit_code(), 3, "{run}");
+        }
+        if run == "kill-simulator" {
+            // The coordinator's summary of the moment: its targets and metrics.
+            assert!(o.summary.aborted, "{run}");
+            assert_eq!(o.summary.targets.len(), 6, "{run}: {:?}", o.summary.targets);
+            assert!(o.summary.metrics.targets_reached.is_some(), "{run}");
+        }
         let written: RunSummary =
             serde_json::from_slice(&std::fs::read(o.out_dir.join("summary.json")).unwrap()).unwrap();
         assert_eq!(written.reason, o.summary.reason, "{run}: summary.json written");
@@ -369,4 +379,44 @@ async fn killing_the_pusher_the_coordinator_or_the_simulator_ends_the_run_as_fai
         }
         assert!(pids(run, &["--run"]).is_empty(), "{run}: processes left {:?}", pids(run, &["--run"]));
     }
+}
+
+/// An agent paused for longer than its link's lease (SIGSTOP, as a frozen host would be)
+/// is lost, and when it runs again it comes back into service: the summary lists it
+/// lost and rejoined, its robot is commanded again, and the run succeeds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_agent_paused_past_its_lease_rejoins() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = "pause-agent";
+    // A 1 s lease (every link of the run), so that a 4 s pause outlasts it.
+    let lease = tmp.path().join("lease.json5");
+    std::fs::write(&lease, "{ transport: { link: { tx: { lease: 1000, keep_alive: 4 } } } }").unwrap();
+    let endpoint = pushswarm::launcher::free_loopback_endpoint().unwrap();
+    let mut opts = options(&scenario("thesis/ch4-octagon-12.toml"), &tmp.path().join(run), Layout::MultiProcess);
+    opts.listen = Some(endpoint.clone());
+    opts.run = Some(run.into());
+    opts.zenoh_config = Some(lease);
+    let launched = tokio::spawn(pushswarm::run(opts));
+    let s = observer(&endpoint).await;
+    wait_for_time(&s, run, 10.0).await;
+    let found = pids(run, &["agent", "--id", "5"]);
+    assert_eq!(found.len(), 1, "{found:?}");
+    let signal = |sig: &str| {
+        let ok = std::process::Command::new("kill").args([sig, &found[0].to_string()]).status().unwrap().success();
+        assert!(ok, "kill {sig}");
+    };
+    signal("-STOP");
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    signal("-CONT");
+    let o = tokio::time::timeout(Duration::from_secs(300), launched).await.expect("the run ends").unwrap().unwrap();
+    assert!(o.summary.success, "{:?}", o.summary);
+    let ev = events(&o.summary);
+    assert_eq!(
+        ev.iter().map(|e| (e.0, e.1)).collect::<Vec<_>>(),
+        vec![(5, AgentEventKind::Lost), (5, AgentEventKind::Rejoined)],
+        "{ev:?}"
+    );
+    let cmds: Vec<protocol::WheelCommand> =
+        topic(&o, "/robot/5/cmd").iter().map(|b| protocol::decode(b).unwrap()).collect();
+    assert!(cmds.iter().any(|c| c.time_s > ev[1].2), "robot 5 commanded after it rejoined at {} s", ev[1].2);
 }

@@ -36,6 +36,10 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
         summary.reason = format!("{}; {v}", summary.reason);
     }
     summary.wall_time_s = ran.wall_s;
+    if ran.interrupted && !summary.success {
+        // The coordinator's summary so far (its targets and metrics), or the launcher's.
+        summary.reason = format!("interrupted by the user at t = {:.2} s", summary.sim_time_s);
+    }
     summary.interrupted = ran.interrupted;
     summary.processes = ran.processes;
     if let Some(s) = &stats {
