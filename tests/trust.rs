@@ -17,8 +17,6 @@ mod common;
 use common::{options, rewrite, run_in, topic, Layout};
 use protocol::{RunSummary, WheelCommand, WorldFrame};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const EXE: &str = env!("CARGO_BIN_EXE_pushswarm");
@@ -84,14 +82,14 @@ async fn stranger(endpoint: &str, config: Option<&Path>) -> zenoh::Session {
     }
 }
 
-/// Runs `attack` from `s` on run `run` until `stop`.
-async fn attack(s: zenoh::Session, run: String, attack: Attack, summary: RunSummary, stop: Arc<AtomicBool>) {
+/// Runs `attack` from `s` on run `run` until this process is killed.
+async fn attack(s: zenoh::Session, run: String, attack: Attack, summary: RunSummary) {
     let key = |leaf: &str| format!("pushswarm/{run}/{leaf}");
     // Read only by some attacks: a subscriber that never reads is one more attack.
     let frames = s.declare_subscriber(key("frame")).await.unwrap();
     let block = zenoh::qos::CongestionControl::Block;
     let mut n = 0u64;
-    while !stop.load(Ordering::Relaxed) {
+    loop {
         n += 1;
         match attack {
             Attack::Summary => {
@@ -217,7 +215,7 @@ fn stranger_process() {
         let config = v["config"].as_str().map(PathBuf::from);
         let s = stranger(v["endpoint"].as_str().unwrap(), config.as_deref()).await;
         // Until the test kills this process.
-        attack(s, v["run"].as_str().unwrap().to_string(), kind, summary, Arc::new(AtomicBool::new(false))).await
+        attack(s, v["run"].as_str().unwrap().to_string(), kind, summary).await
     });
 }
 
