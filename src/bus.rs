@@ -156,6 +156,26 @@ pub async fn forward_liveliness<T: Send + 'static>(
         .await
 }
 
+/// Calls `f(role, id, up)` on every change of the run's liveliness tokens, in order,
+/// a Delete the router refutes left out; for as long as the returned guards live.
+pub async fn on_liveliness(
+    s: &Session,
+    keys: &Keys,
+    mut f: impl FnMut(&str, &str, bool) + Send + 'static,
+) -> Result<(zenoh::pubsub::Subscriber<()>, crate::roles::AbortOnDrop), Error> {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let sub = forward_liveliness(s, keys.all_alive(), tx, |k, t| (k, t)).await?;
+    let k = keys.clone();
+    let apply = tokio::spawn(async move {
+        while let Some((key, token)) = rx.recv().await {
+            if let (Some((role, id)), false) = (k.parse_alive(&key), token == Token::Refuted) {
+                f(role, id, token == Token::Up);
+            }
+        }
+    });
+    Ok((sub, crate::roles::AbortOnDrop(apply)))
+}
+
 /// Calls `f` on the shared state with every authentic sample on `key`, on the receiving
 /// thread.
 pub async fn dispatch<T: Send + 'static>(

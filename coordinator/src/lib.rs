@@ -41,9 +41,8 @@ pub struct Coordinator {
     run: String,
     /// Messages that did not decode or did not fit the run.
     rejects: RejectCounter,
-    /// The tick and time of the last frame stepped.
-    last_frame: Option<(u64, f64)>,
-    /// The newest frame, for a summary of a run cut short ([`Coordinator::interrupted`]).
+    /// The newest frame: its tick and time, and the judgement of a run cut short
+    /// ([`Coordinator::interrupted`]).
     last: Option<WorldFrame>,
     /// The frames' ticks taken in.
     seqs: protocol::SeqWindow,
@@ -90,7 +89,6 @@ impl Coordinator {
             report: None,
             run: String::new(),
             rejects: RejectCounter::default(),
-            last_frame: None,
             last: None,
             seqs: protocol::SeqWindow::from_start(),
             lost: BTreeSet::new(),
@@ -185,7 +183,7 @@ impl Coordinator {
     /// ([`Coordinator::scheduled`]): when its token's news arrives against the frames is
     /// the transport's business, and the run must not depend on it.
     pub fn on_agent(&mut self, robot: u32, up: bool) {
-        let Some((_, t)) = self.last_frame else { return };
+        let Some(t) = self.last.as_ref().map(|f| f.time_s) else { return };
         if robot as usize >= self.sc.robots.len() || self.sc.faults.crashes.iter().any(|c| c.robot == robot) {
             return;
         }
@@ -225,7 +223,7 @@ impl Coordinator {
     /// The simulator went before the run's end: the run fails, with the last frame seen.
     /// `None` when the run had already ended.
     pub fn simulator_lost(&mut self) -> Option<RunSummary> {
-        let t = self.last_frame.map_or(0.0, |(_, t)| t);
+        let t = self.last.as_ref().map_or(0.0, |f| f.time_s);
         let mut s = self.cut_short(format!("simulator lost at t = {t:.2} s"))?;
         s.aborted = true;
         Some(s)
@@ -234,7 +232,7 @@ impl Coordinator {
     /// The summary so far when the run is stopped from outside (the user's Ctrl-C, a
     /// SIGTERM): failed and interrupted. `None` after the run's own summary.
     pub fn interrupted(&mut self) -> Option<RunSummary> {
-        let t = self.last_frame.map_or(0.0, |(_, t)| t);
+        let t = self.last.as_ref().map_or(0.0, |f| f.time_s);
         let mut s = self.cut_short(format!("interrupted at t = {t:.2} s"))?;
         s.interrupted = true;
         Some(s)
@@ -246,7 +244,7 @@ impl Coordinator {
         if self.summary.is_some() {
             return None;
         }
-        let mut s = match self.last.take() {
+        let mut s = match self.last.clone() {
             Some(frame) => self.judge(&frame, true).summary,
             None => None,
         }
@@ -340,7 +338,6 @@ impl Coordinator {
     /// One frame: the acknowledgement of the next tick, the task when it changed (or a
     /// heartbeat), the next density, and the summary when the run ends now.
     pub fn step(&mut self, frame: &WorldFrame) -> CoordinatorStep {
-        self.last_frame = Some((frame.seq, frame.time_s));
         match &mut self.last {
             Some(l) => l.clone_from(frame),
             None => self.last = Some(frame.clone()),

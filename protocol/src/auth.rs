@@ -20,9 +20,18 @@ pub const TAG_LEN: usize = 16;
 /// digits.
 pub const ENV: &str = "PUSHSWARM_RUN_KEY";
 
-/// A run's secret.
-#[derive(Clone, PartialEq, Eq)]
-pub struct RunKey([u8; 32]);
+/// A run's secret, with its HMAC keyed once (each tag then clones the keyed state
+/// instead of hashing the key again).
+#[derive(Clone)]
+pub struct RunKey([u8; 32], Hmac<Sha256>);
+
+impl PartialEq for RunKey {
+    fn eq(&self, other: &Self) -> bool {
+        self.0 == other.0
+    }
+}
+
+impl Eq for RunKey {}
 
 impl std::fmt::Debug for RunKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -36,7 +45,11 @@ impl RunKey {
         use rand::RngCore;
         let mut k = [0u8; 32];
         rand::rngs::OsRng.fill_bytes(&mut k);
-        Self(k)
+        Self::of(k)
+    }
+
+    fn of(k: [u8; 32]) -> Self {
+        Self(k, <Hmac<Sha256> as Mac>::new_from_slice(&k).expect("HMAC takes a key of any length"))
     }
 
     pub fn to_hex(&self) -> String {
@@ -52,7 +65,7 @@ impl RunKey {
         for (i, b) in k.iter_mut().enumerate() {
             *b = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).map_err(|e| e.to_string())?;
         }
-        Ok(Self(k))
+        Ok(Self::of(k))
     }
 
     /// The key in [`ENV`], if it is set; an error if it is set but not a key.
@@ -64,7 +77,7 @@ impl RunKey {
     }
 
     fn mac(&self, key: &str, payload: &[u8]) -> Hmac<Sha256> {
-        let mut m = <Hmac<Sha256> as Mac>::new_from_slice(&self.0).expect("HMAC takes a key of any length");
+        let mut m = self.1.clone();
         // The key expression's length first, so that no split of key and payload collides.
         m.update(&(key.len() as u64).to_le_bytes());
         m.update(key.as_bytes());

@@ -8,6 +8,7 @@ pub mod auth;
 pub mod codec;
 pub mod keys;
 pub mod messages;
+pub mod reject;
 pub mod reports;
 pub mod scenario;
 pub mod schemas;

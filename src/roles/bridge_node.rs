@@ -232,23 +232,15 @@ async fn serve(
         })
         .await?;
     // Liveliness, each Delete checked with the router ([`bus::Token::Refuted`]).
-    let (alive_tx, mut alive_rx) = tokio::sync::mpsc::unbounded_channel();
-    let _alive = bus::forward_liveliness(s, keys.all_alive(), alive_tx, |k, t| (k, t)).await?;
-    let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
-    let apply_alive = tokio::spawn(async move {
-        while let Some((key, token)) = alive_rx.recv().await {
-            if token == bus::Token::Refuted {
-                continue;
-            }
-            if let Some((role, id)) = k.parse_alive(&key) {
-                let mut g = lock(&t);
-                let now = g.now();
-                g.core.on_alive(role, id, token == bus::Token::Up, now);
-            }
-            w.notify_one();
-        }
-    });
-    let _apply_alive = super::AbortOnDrop(apply_alive);
+    let (t, w) = (shared.clone(), wake.clone());
+    let _alive = bus::on_liveliness(s, keys, move |role, id, up| {
+        let mut g = lock(&t);
+        let now = g.now();
+        g.core.on_alive(role, id, up, now);
+        drop(g);
+        w.notify_one();
+    })
+    .await?;
     // Real time: a frame a slow subscriber cannot take is dropped (the next one
     // supersedes it), never waited for: the safety loop must not stall behind it.
     let frame_pub =

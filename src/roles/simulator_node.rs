@@ -64,20 +64,14 @@ pub async fn run(s: Session, keys: Keys, scenario: Scenario, clock: Clock) -> Re
     let _acks = sub(keys.tick(), |g, k, b| g.sim.on_ack(k, b)).await?;
     let _summary = sub(keys.summary(), |g, k, b| g.sim.on_summary(k, b)).await?;
     // Liveliness, each Delete checked with the router ([`bus::Token::Refuted`]).
-    let (alive_tx, mut alive_rx) = tokio::sync::mpsc::unbounded_channel();
-    let _alive = bus::forward_liveliness(&s, keys.all_alive(), alive_tx, |k, t| (k, t)).await?;
-    let (t, w, k) = (shared.clone(), wake.clone(), keys.clone());
-    let _apply_alive = super::AbortOnDrop(tokio::spawn(async move {
-        while let Some((key, token)) = alive_rx.recv().await {
-            if token == bus::Token::Refuted {
-                continue;
-            }
-            if let (Ok(mut g), Some((role, id))) = (t.lock(), k.parse_alive(&key)) {
-                g.sim.on_alive(role, id, token == bus::Token::Up);
-            }
-            w.notify_one();
+    let (t, w) = (shared.clone(), wake.clone());
+    let _alive = bus::on_liveliness(&s, &keys, move |role, id, up| {
+        if let Ok(mut g) = t.lock() {
+            g.sim.on_alive(role, id, up);
         }
-    }));
+        w.notify_one();
+    })
+    .await?;
     let frame_pub = bus::publisher(&s, keys.frame()).await?;
     let stats_pub = bus::publisher(&s, keys.sim_stats()).await?;
     let _token = s.liveliness().declare_token(keys.alive("simulator", "0")).await?;
