@@ -28,8 +28,24 @@ fn forged(key: &str) {
     }
 }
 
+/// A role's session with its router; while nothing listens there yet, it waits for it
+/// up to [`session::ROUTER_PATIENCE`] (a refused certificate fails at once).
 pub async fn client(opts: &BusOptions) -> Result<Session, Error> {
-    Ok(session::open(session::client_config(opts)?).await?)
+    let config = session::client_config(opts)?;
+    let deadline = tokio::time::Instant::now() + session::ROUTER_PATIENCE;
+    let endpoints = match opts.endpoints.is_empty() {
+        true => vec![session::DEFAULT_ENDPOINT.to_string()],
+        false => opts.endpoints.clone(),
+    };
+    let mut said = false;
+    while tokio::time::Instant::now() < deadline && session::router_not_up(&endpoints).await {
+        if !said {
+            tracing::info!("waiting for the router at {endpoints:?}");
+            said = true;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    }
+    Ok(session::open(config).await?)
 }
 
 pub async fn router(opts: &BusOptions) -> Result<Session, Error> {

@@ -136,6 +136,9 @@ fn one_zenoh_thread(cmd: &Cmd) -> bool {
     match cmd {
         Cmd::Run { in_process, .. } | Cmd::Demo { in_process, .. } => !in_process,
         Cmd::Campaign { .. } => false,
+        // A router routes for a whole lab: on one thread, closing a dead robot host's
+        // link stalled every other link for about 2 s, past a 1 s lease.
+        Cmd::Router { .. } => false,
         _ => true,
     }
 }
@@ -321,7 +324,14 @@ fn dispatch(cmd: Cmd) -> ExitCode {
             role("coordinator", format!("run {} ({}) via {:?}", bus.run, sc.name, opts.endpoints), async {
                 let keys = keys_of(&bus)?;
                 let s = pushswarm::bus::client(&opts).await?;
-                coordinator_node::run(s, keys, sc).await
+                let r = coordinator_node::run(s.clone(), keys, sc).await;
+                // Closed, not dropped: what was put (the summary) is sent first.
+                let _ = s.close().await;
+                if let Ok(summary) = &r {
+                    let verdict = if summary.success { "SUCCESS" } else { "FAILURE" };
+                    tracing::info!("coordinator: {verdict} ({}) at t = {:.2} s", summary.reason, summary.sim_time_s);
+                }
+                r
             })
         }
         Cmd::Router { listen, connect, zenoh_config, pki } => {

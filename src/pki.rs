@@ -178,10 +178,22 @@ pub fn access_control(robots: u32) -> Value {
         ),
         rule("coordinator-serve", &ingress, &["declare_queryable", "reply"], &keys(&["scenario", "state"])),
         rule("coordinator-alive", &ingress, &["liveliness_token"], &keys(&["alive/coordinator/*"])),
+        // Another router (a robot host's) relays its clients' messages and needs the
+        // declarations of this one's, both ways: every message of the run's keys.
         rule(
             "relay",
-            &ingress,
-            &["put", "reply", "liveliness_token", "declare_queryable"],
+            &["ingress", "egress"],
+            &[
+                "put",
+                "delete",
+                "reply",
+                "query",
+                "declare_subscriber",
+                "declare_queryable",
+                "liveliness_token",
+                "declare_liveliness_subscriber",
+                "liveliness_query",
+            ],
             &["pushswarm/**".to_string()],
         ),
     ];

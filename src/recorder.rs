@@ -140,6 +140,9 @@ pub struct Recorder {
     pub stats: Option<SimStats>,
     pub frames: u64,
     pub last_frame_time_s: f64,
+    /// When each target of a swarm task was reached, as its tasks told: what a summary
+    /// the coordinator could not write (it was lost) keeps.
+    pub reached: Vec<Option<f64>>,
     /// The ticks of the frames recorded (a recorder may join a run at any tick).
     frame_seqs: protocol::SeqWindow,
     pub rejected: protocol::RejectCounter,
@@ -223,6 +226,7 @@ impl Recorder {
             stats: None,
             frames: 0,
             last_frame_time_s: 0.0,
+            reached: vec![None; coordinator::target_names(scenario).len()],
             frame_seqs: Default::default(),
             states: vec![None; scenario.robots.len()],
             pushes: 0,
@@ -394,6 +398,13 @@ impl Recorder {
                 self.scene_out(t, &s)?;
             }
             Decoded::Task(task) => {
+                if let protocol::TaskKind::Swarm { active, .. } = &task.kind {
+                    // A task is computed from frame seq − 1: the target was reached there.
+                    let at = task.seq.saturating_sub(1) as f64 * self.scenario.time.tick_s;
+                    for r in self.reached.iter_mut().take(*active).filter(|r| r.is_none()) {
+                        *r = Some(at);
+                    }
+                }
                 if self.last_task.as_ref() != Some(&task.kind) {
                     if let Some(g) = scene::goals(&task.kind, task.time_s) {
                         self.goals = Some(serde_json::to_vec(&g)?);

@@ -161,6 +161,27 @@ pub fn low_pass_filter(frame_limit: Option<usize>) -> serde_json::Value {
     serde_json::Value::Array(rules)
 }
 
+/// How long a role started before its router (a lab's hosts started together) keeps
+/// trying to reach it before it gives up with exit 3 ([`crate::bus::client`]).
+pub const ROUTER_PATIENCE: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Whether nothing listens yet at any of `endpoints` (TCP or TLS, `proto/host:port`):
+/// opening a session then fails for a reason waiting can mend, unlike a refused
+/// certificate (Zenoh's error does not tell the two apart; a TCP connect does).
+pub async fn router_not_up(endpoints: &[String]) -> bool {
+    let mut any = false;
+    for e in endpoints {
+        let Some(addr) = e.strip_prefix("tcp/").or_else(|| e.strip_prefix("tls/")) else { return false };
+        let addr = addr.split('#').next().unwrap_or(addr);
+        any = true;
+        let probe = tokio::time::timeout(std::time::Duration::from_secs(1), tokio::net::TcpStream::connect(addr));
+        if let Ok(Ok(_)) = probe.await {
+            return false;
+        }
+    }
+    any
+}
+
 /// Config of a role: a client of the router at `opts.endpoints`.
 pub fn client_config(opts: &BusOptions) -> Result<zenoh::Config, String> {
     let mut c = base(opts)?;

@@ -77,7 +77,8 @@ fn a_run_that_cannot_be_carried_out_is_3() {
     ]);
     assert_eq!(c, 3, "{err}");
     assert!(err.contains("Address already in use"), "{err}");
-    // A role process with no router to reach: it gives up with 3, not a hang.
+    // A role process with no router to reach: it gives up with 3 after
+    // ROUTER_PATIENCE (30 s), not a hang.
     let dead = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
     let start = Instant::now();
     let (c, err) = code(&["agent", "--id", "0", "--run", "nobody", "--connect", &format!("tcp/{dead}")]);

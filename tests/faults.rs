@@ -368,6 +368,14 @@ async fn killing_the_pusher_the_coordinator_or_the_simulator_ends_the_run_as_fai
             assert_eq!(o.summary.targets.len(), 6, "{run}: {:?}", o.summary.targets);
             assert!(o.summary.metrics.targets_reached.is_some(), "{run}");
         }
+        if run == "kill-coordinator" {
+            // The launcher's summary names the scenario's targets; none was reached by
+            // t = 5 s, as the recorded tasks said.
+            let names: Vec<_> = o.summary.targets.iter().map(|t| t.name.as_str()).collect();
+            assert_eq!(names.len(), 6, "{run}: {names:?}");
+            assert_eq!(names[0], "object 0 -> (2.000, 2.000)", "{run}");
+            assert!(o.summary.targets.iter().all(|t| t.reached_at_s.is_none()), "{run}: {:?}", o.summary.targets);
+        }
         let written: RunSummary =
             serde_json::from_slice(&std::fs::read(o.out_dir.join("summary.json")).unwrap()).unwrap();
         assert_eq!(written.reason, o.summary.reason, "{run}: summary.json written");

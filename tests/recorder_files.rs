@@ -94,3 +94,52 @@ fn replay_of_a_real_time_recording_exits_2_and_says_it_needs_a_lockstep_one() {
     assert_ne!(code, Some(2), "{text}");
     assert!(!text.contains("lockstep recording"), "{text}");
 }
+
+/// What a summary keeps when the coordinator is lost: the targets its recorded swarm
+/// tasks moved past, at the times the coordinator's own summary gives them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_recorded_tasks_give_the_times_targets_were_reached() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/thesis/ch4-octagon-12.toml"),
+    )
+    .unwrap();
+    let cut: Vec<String> = src
+        .lines()
+        .map(|l| {
+            if l.starts_with("targets =") {
+                "targets = [[2.0, 2.0], [0.0, 0.0], [-1.0, 1.0]]".into()
+            } else {
+                l.into()
+            }
+        })
+        .collect();
+    let p = tmp.path().join("octagon.toml");
+    std::fs::write(&p, cut.join("\n")).unwrap();
+    let o = pushswarm::run(pushswarm::RunOptions {
+        scenario: p.clone(),
+        out: Some(tmp.path().join("run")),
+        in_process: true,
+        transport: pushswarm::Transport::None,
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+    let reached: Vec<Option<f64>> = o.summary.targets.iter().map(|t| t.reached_at_s).collect();
+    assert!(reached.iter().all(Option::is_some), "{:?}", o.summary);
+    // The run's messages again, through a recorder of their own.
+    let sc = protocol::scenario::load(&p).unwrap();
+    let mut r =
+        Recorder::create(&tmp.path().join("again.mcap"), &format!("pushswarm/{}", o.summary.run), &sc, "lockstep")
+            .unwrap();
+    let bytes = std::fs::read(o.out_dir.join("run.mcap")).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        r.record(&m.channel.topic, &m.data).unwrap();
+    }
+    // Every target but the last: the run ends on the last one (with the summary, and
+    // no task after it).
+    let n = reached.len();
+    assert_eq!(r.reached[..n - 1], reached[..n - 1]);
+    assert_eq!(r.reached[n - 1], None);
+}

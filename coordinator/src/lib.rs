@@ -8,6 +8,7 @@
 mod goto;
 mod push;
 mod summary;
+pub use summary::target_names;
 mod swarm;
 mod team;
 #[cfg(test)]

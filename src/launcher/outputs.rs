@@ -7,8 +7,9 @@ use protocol::{RunSummary, Scenario, SimStats};
 use std::path::Path;
 
 /// Closes the recording and writes the outputs of a run that ended.
-pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<RunOutcome, LaunchError> {
+pub(super) fn write(sc: &Scenario, run: &str, out: &Path, mut ran: Ran) -> Result<RunOutcome, LaunchError> {
     let (frames, last_t) = (ran.recorder.frames, ran.recorder.last_frame_time_s);
+    let reached = std::mem::take(&mut ran.recorder.reached);
     let (trajectories, summary, stats) = ran.recorder.finish().map_err(other("finishing run.mcap"))?;
     // Lost (and not stopped by the user): without the coordinator's word, or with its
     // word that a role it needs went (its targets and metrics of that moment): exit 3.
@@ -28,7 +29,7 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
         (None, f) => {
             let why = f.unwrap_or_else(|| "no summary".into());
             eprintln!("run {run} failed: {why}");
-            failed_summary(sc, run, why, frames, last_t)
+            failed_summary(sc, run, why, frames, last_t, reached)
         }
     };
     if let Some(v) = ran.forged.verdict() {
@@ -66,8 +67,16 @@ pub(super) fn write(sc: &Scenario, run: &str, out: &Path, ran: Ran) -> Result<Ru
 }
 
 /// The summary the launcher writes when the coordinator wrote none (it was lost, or the
-/// run could not start): failed, with the reason and how far the run got.
-fn failed_summary(sc: &Scenario, run: &str, reason: String, frames: u64, last_t: f64) -> RunSummary {
+/// run could not start): failed, with the reason, how far the run got and the targets
+/// its recording saw reached.
+fn failed_summary(
+    sc: &Scenario,
+    run: &str,
+    reason: String,
+    frames: u64,
+    last_t: f64,
+    reached: Vec<Option<f64>>,
+) -> RunSummary {
     RunSummary {
         interrupted: false,
         run: run.to_string(),
@@ -81,7 +90,11 @@ fn failed_summary(sc: &Scenario, run: &str, reason: String, frames: u64, last_t:
         robots: sc.robots.len() as u32,
         processes: None,
         aborted: true,
-        targets: Vec::new(),
+        targets: coordinator::target_names(sc)
+            .into_iter()
+            .zip(reached)
+            .map(|(name, reached_at_s)| protocol::TargetResult { name, reached_at_s })
+            .collect(),
         metrics: Default::default(),
         agent_events: Vec::new(),
         rejected_by_reason: Default::default(),
