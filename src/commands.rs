@@ -57,11 +57,18 @@ pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
     }
 }
 
-pub fn plan(path: &Path, from: Option<[f64; 3]>) -> ExitCode {
-    let sc = match protocol::scenario::load(path) {
+pub fn plan(
+    path: &Path,
+    from: Option<[f64; 3]>,
+    planner: Option<protocol::scenario::controller::PushPlanner>,
+) -> ExitCode {
+    let mut sc = match protocol::scenario::load(path) {
         Ok(s) => s,
         Err(e) => return bad_input(e),
     };
+    if let Some(p) = planner {
+        sc.controller.push.planner = p;
+    }
     let protocol::scenario::TaskSpec::Push { robot, object, target, tolerance_m, heading_tolerance_rad } = sc.task
     else {
         return bad_input(format!("{}: not a push scenario (task.mode must be \"push\")", path.display()));

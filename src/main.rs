@@ -392,7 +392,7 @@ fn dispatch(cmd: Cmd) -> ExitCode {
         }
         Cmd::BenchForceQp => bench_cmds::force_qp(),
         Cmd::BenchMpc { json } => bench_cmds::mpc(json),
-        Cmd::Plan { scenario, from } => commands::plan(&scenario, from),
+        Cmd::Plan { scenario, from, planner } => commands::plan(&scenario, from, planner.map(Into::into)),
         Cmd::TeamSelect { scenario, candidates, mhd } => commands::team_select(&scenario, candidates, &mhd),
         Cmd::TeamOptimise { scenario, placement } => commands::team_optimise(&scenario, &placement),
         Cmd::Certs { robots, out, host, lease_s, force } => {

@@ -84,3 +84,27 @@ async fn positioning_does_not_move_the_box() {
         assert!(moved < 0.01 && turned < 0.05, "positioning {i} moved the box {moved} m, {turned} rad");
     }
 }
+
+/// A room the thesis's planner cannot plan (the L-shaped corridor into a room,
+/// scenarios/ch2-clutter/, target turned by π/4 from the way in): the whole-pose search
+/// plans it, and the pushes take the box there through the corridor's corner.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_box_goes_round_a_corridor_corner_to_a_turned_target() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_in(&scenario("ch2-clutter/ch2-clutter-corner-t3.toml"), &tmp.path().join("out"), Layout::Harness).await;
+    assert!(o.summary.success, "{:?}", o.summary);
+    let r = o.summary.metrics.report.as_ref().expect("the pushing robot reported");
+    assert!(r.lattice_plans >= 1 && r.side_changes >= 1, "{r:?}");
+    // The object never left the free space: each recorded pose clear of the walls.
+    let sc = protocol::scenario::load(&scenario("ch2-clutter/ch2-clutter-corner-t3.toml")).unwrap();
+    let outline = sc.objects[0].shape.outline();
+    let walls: Vec<Vec<[f64; 2]>> = sc.obstacles.iter().map(|w| w.outline()).collect();
+    for b in topic(&o, "/frame") {
+        let f: protocol::WorldFrame = protocol::decode(&b).unwrap();
+        let p = f.objects[0].pose;
+        let body = mechanics::geometry::transform(&outline, p.x, p.y, p.theta);
+        for w in &walls {
+            assert!(!mechanics::geometry::polygons_overlap(&body, w), "the box in a wall at t = {}", f.time_s);
+        }
+    }
+}

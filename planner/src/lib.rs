@@ -6,6 +6,7 @@
 
 pub mod cubic;
 pub mod grid;
+pub mod lattice;
 pub mod push_plan;
 pub mod route;
 pub mod rrt_star;

@@ -15,6 +15,10 @@ pub struct PushReport {
     /// Planner calls and how many failed (each failure leads to a preemptive push).
     pub plans: u32,
     pub plan_failures: u32,
+    /// Plans made by the search over the object's whole pose, where §2.2's two layers
+    /// found none (beyond the thesis: `planner::lattice`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lattice_plans: u32,
     /// Re-plans after the contact was lost while pushing.
     pub replans: u32,
     /// Wall time spent planning, s.
@@ -29,6 +33,10 @@ pub struct PushReport {
     /// The object's planned path (centre positions) of the current plan.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plan: Vec<[f64; 2]>,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 /// The simulator's timing report, published once at the end of a run (wall-clock

@@ -43,6 +43,7 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         "| scenario | runs | success | position error avg / σ / max [m] | thesis | orientation error avg / σ / max [rad] | thesis | pushes / side changes / planning [s], medians |\n|---|---|---|---|---|---|---|---|\n",
     );
     let (mut all_p, mut all_o) = (Vec::new(), Vec::new());
+    let all_thesis = names.iter().all(|n| THESIS_TABLE_2_1.iter().any(|(s, _)| s == n));
     for n in names {
         let mine: Vec<&RunOutcome> =
             rows.iter().filter(|r| r.scenario == n).filter_map(|r| r.outcome.as_ref().ok()).collect();
@@ -75,7 +76,10 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
         );
     }
     let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
-    t += &format!("| all | | | mean {:.4} | mean 0.0174 | mean {:.4} | mean 0.0296 | |\n", a[0], b[0]);
+    // The thesis's means only beside its own nine scenarios.
+    let thesis = |v: &str| if all_thesis { format!("mean {v}") } else { "–".into() };
+    t +=
+        &format!("| all | | | mean {:.4} | {} | mean {:.4} | {} | |\n", a[0], thesis("0.0174"), b[0], thesis("0.0296"));
     Some(t)
 }
 

@@ -370,6 +370,9 @@ pub enum Cmd {
         /// Plan from this object pose `x,y,theta` instead of the scenario's.
         #[arg(long, value_parser = pushswarm::commands::parse_pose, value_name = "X,Y,THETA")]
         from: Option<[f64; 3]>,
+        /// The planner, in place of the scenario's `controller.push.planner`.
+        #[arg(long, value_enum)]
+        planner: Option<Planner>,
     },
     /// Choose contacts for a team scenario (thesis §3.1.6): random candidates, the
     /// compatibility filter, the best by MHD, a local refinement; prints the contacts
@@ -482,6 +485,24 @@ mod tests {
             for arg in sub.get_arguments().filter(|a| !["help", "version"].contains(&a.get_id().as_str())) {
                 assert!(arg.get_help().is_some(), "`pushswarm {} {}` has no help text", sub.get_name(), arg.get_id());
             }
+        }
+    }
+}
+
+/// `--planner` (`controller.push.planner`).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Planner {
+    Thesis,
+    Lattice,
+    Auto,
+}
+
+impl From<Planner> for protocol::scenario::controller::PushPlanner {
+    fn from(p: Planner) -> Self {
+        match p {
+            Planner::Thesis => Self::Thesis,
+            Planner::Lattice => Self::Lattice,
+            Planner::Auto => Self::Auto,
         }
     }
 }

@@ -7,9 +7,11 @@ use crate::supervisor::{Event, Segment};
 use mechanics::geometry as geo;
 use mechanics::kinematics::wrap_angle;
 use planner::cubic::Pose;
+use planner::lattice::{self, LatticeParams};
 use planner::push_plan::{search, SearchParams};
 use planner::rrt_star::{self, RrtParams};
 use planner::PlanError;
+use protocol::scenario::controller::PushPlanner;
 use rand::Rng;
 
 impl Solo {
@@ -121,18 +123,18 @@ impl Solo {
         if done {
             return Ok(Vec::new());
         }
-        let rrt = RrtParams {
-            radius: self.circumradius + self.p.clearance_margin_m,
-            seed: self.rng.gen(),
-            ..RrtParams::default()
-        };
-        let result = rrt_star::plan(&self.grid, [o[0], o[1]], [target[0], target[1]], &rrt).and_then(|path| {
-            let gamma = rrt_star::densify(&path.points, WAYPOINT_SPACING_M);
-            let sp = SearchParams { max_expansions: self.p.planner_expansions, ..SearchParams::default() };
-            search(&self.grid, &self.pusher, &gamma, o, target, &sp)
-        });
-        match result {
-            Ok(plan) => Ok(plan
+        let thesis = |me: &mut Self| {
+            let rrt = RrtParams {
+                radius: me.circumradius + me.p.clearance_margin_m,
+                seed: me.rng.gen(),
+                ..RrtParams::default()
+            };
+            let plan = rrt_star::plan(&me.grid, [o[0], o[1]], [target[0], target[1]], &rrt).and_then(|path| {
+                let gamma = rrt_star::densify(&path.points, WAYPOINT_SPACING_M);
+                let sp = SearchParams { max_expansions: me.p.planner_expansions, ..SearchParams::default() };
+                search(&me.grid, &me.pusher, &gamma, o, target, &sp)
+            })?;
+            Ok(plan
                 .pushes
                 .iter()
                 .map(|p| {
@@ -140,11 +142,43 @@ impl Solo {
                     let path = p.path.poses(n).iter().map(|q| [q[0], q[1]]).collect();
                     Segment { side: p.side, path, start: p.path.start, preemptive: false }
                 })
-                .collect()),
-            Err(e) => {
-                self.report.plan_failures += 1;
-                Err(e)
-            }
+                .collect())
+        };
+        // Beyond the thesis: the search over the object's whole pose ([`lattice`]).
+        let whole_pose = |me: &mut Self| {
+            let plan = lattice::search(&me.grid, &me.pusher, o, target, &LatticeParams::default())?;
+            me.report.lattice_plans += 1;
+            Ok(plan
+                .pushes
+                .iter()
+                .map(|p| Segment { side: p.side, path: dense(&p.robot), start: p.robot[0], preemptive: false })
+                .collect())
+        };
+        let segments = match self.p.planner {
+            PushPlanner::Thesis => thesis(self),
+            PushPlanner::Lattice => whole_pose(self),
+            PushPlanner::Auto => match whole_pose(self) {
+                Err(PlanError::NoPushSequence { .. }) => thesis(self),
+                r => r,
+            },
+        };
+        if segments.is_err() {
+            self.report.plan_failures += 1;
         }
+        segments
     }
+}
+
+/// A robot path every ≤ 5 mm, as the tracker gets the thesis's cubics.
+fn dense(poses: &[Pose]) -> Vec<[f64; 2]> {
+    let mut out = vec![[poses[0][0], poses[0][1]]];
+    for w in poses.windows(2) {
+        let (a, b) = ([w[0][0], w[0][1]], [w[1][0], w[1][1]]);
+        let n = ((geo::dist(a, b) / 0.005).ceil() as usize).max(1);
+        out.extend((1..=n).map(|k| {
+            let t = k as f64 / n as f64;
+            [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+        }));
+    }
+    out
 }

@@ -53,6 +53,11 @@ pub struct PushParams {
     pub grid_resolution_m: f64,
     /// Extra clearance kept from obstacles by the planner, m.
     pub clearance_margin_m: f64,
+    /// The push planner: "thesis" (§2.2's two layers as printed: RRT* for the object's
+    /// path, then A* over pushes along it), "lattice" (a search over the object's whole
+    /// pose and the pushing side, `planner::lattice`), or "auto" (the lattice, then the
+    /// thesis's two layers where it finds nothing). The thesis's scenarios name "thesis".
+    pub planner: PushPlanner,
     /// Node expansions of the planner's A* (layer 2) before it gives up. 60 left the
     /// N-shaped Environment 2 unplanned from poses a lost contact leaves (ch2-s6 seed 1:
     /// failed with 60 after 15.5 s of planning, planned with 200 in 7.0 s).
@@ -74,6 +79,16 @@ pub struct PushParams {
     /// The pushing constraint while pushing: "curvature" ((2.57), §2.4.7) or "forces"
     /// (the contact forces in the decision variable and (2.53), §2.4.6; clarabel only).
     pub contact: PushContact,
+}
+
+/// The push planner (`controller.push.planner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PushPlanner {
+    Thesis,
+    Lattice,
+    #[default]
+    Auto,
 }
 
 /// The pushing behaviour's contact constraint (`controller.push.contact`).
@@ -118,6 +133,7 @@ impl Default for PushParams {
             mpc_horizon: 15,
             grid_resolution_m: 0.02,
             clearance_margin_m: 0.01,
+            planner: PushPlanner::default(),
             planner_expansions: 200,
             preemptive_tries: 8,
             corrections: 0,
