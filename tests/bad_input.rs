@@ -111,7 +111,11 @@ fn bad_push_scenarios_are_named_errors() {
     let cases = [
         ("round.toml", base.replace(bumper, "bumper = { kind = \"round\" }"), "needs a robot_model with a flat bumper"),
         ("target.toml", base.replace("target = [1.3, 0.75, 0]", "target = [0.95, 0.6, 0]"), "inside obstacle"),
-        ("margin.toml", format!("{base}\n[controller.push]\nlimit_margin = 0.5\n"), "controller.push.limit_margin"),
+        (
+            "margin.toml",
+            base.replace("[controller.push]\n", "[controller.push]\nlimit_margin = 0.5\n"),
+            "controller.push.limit_margin",
+        ),
         (
             "mismatch.toml",
             base.replace("friction_mismatch = 0.25", "friction_mismatch = 1.5"),

@@ -118,7 +118,12 @@ fn oracle(script: &str, args: &[String], env: &[(&str, &str)]) -> serde_json::Va
     );
     let line =
         stdout.lines().rev().find(|l| l.starts_with('{')).unwrap_or_else(|| panic!("no JSON from {script}: {stdout}"));
-    serde_json::from_str(line).unwrap()
+    // The first JSON value of the line: a client's thread may print after it.
+    serde_json::Deserializer::from_str(line)
+        .into_iter::<serde_json::Value>()
+        .next()
+        .and_then(Result::ok)
+        .unwrap_or_else(|| panic!("no JSON value in {line:?} from {script}"))
 }
 
 fn f(v: &serde_json::Value) -> f64 {

@@ -78,8 +78,15 @@ pub fn table_2_1(rows: &[Row]) -> Option<String> {
     let (a, b) = (mean_sd_max(&all_p), mean_sd_max(&all_o));
     // The thesis's means only beside its own nine scenarios.
     let thesis = |v: &str| if all_thesis { format!("mean {v}") } else { "–".into() };
-    t +=
-        &format!("| all | | | mean {:.4} | {} | mean {:.4} | {} | |\n", a[0], thesis("0.0174"), b[0], thesis("0.0296"));
+    // "–" where no run executed its plan (no mean of nothing).
+    let ours = |v: &[f64], m: f64| if v.is_empty() { "–".to_string() } else { format!("mean {m:.4}") };
+    t += &format!(
+        "| all | | | {} | {} | {} | {} | |\n",
+        ours(&all_p, a[0]),
+        thesis("0.0174"),
+        ours(&all_o, b[0]),
+        thesis("0.0296")
+    );
     Some(t)
 }
 
@@ -241,5 +248,36 @@ mod tests {
         assert!(t.contains("| 20 | 3 | 1 | – (half or more failed) |"), "{t}");
         assert!(t.contains("| 12 | 1 | 0 | – (half or more failed) |"), "a size with no success is listed: {t}");
         assert!(size_table(&rows[..4]).is_none(), "one size: no table");
+    }
+}
+
+#[cfg(test)]
+mod table_2_1_tests {
+    use super::*;
+
+    fn row(scenario: &str, executed: Option<u32>) -> Row {
+        let summary: protocol::RunSummary = serde_json::from_value(serde_json::json!({
+            "run": "r", "scenario": scenario, "seed": 1, "success": executed.is_some(), "reason": "",
+            "sim_time_s": 1.0, "wall_time_s": 1.0, "ticks": 10, "robots": 1, "targets": [],
+            "metrics": { "plan_executed": executed, "final_position_error_m": 0.01, "final_orientation_error_rad": 0.02 },
+            "agent_events": [],
+        }))
+        .unwrap();
+        let outcome = RunOutcome { summary, aborted: false, out_dir: Default::default(), stats: None };
+        Row { scenario: scenario.into(), robots: 1, seed: 1, outcome: Ok(outcome) }
+    }
+
+    fn all_row(t: &str) -> String {
+        t.lines().find(|l| l.starts_with("| all")).unwrap().to_string()
+    }
+
+    #[test]
+    fn the_thesis_means_stand_only_beside_its_scenarios_and_nothing_has_no_mean() {
+        let thesis = table_2_1(&[row("ch2-s1", Some(1))]).unwrap();
+        assert_eq!(all_row(&thesis), "| all | | | mean 0.0100 | mean 0.0174 | mean 0.0200 | mean 0.0296 | |");
+        let other = table_2_1(&[row("ch2-s1", Some(1)), row("ch2-clutter-door-t0", Some(1))]).unwrap();
+        assert_eq!(all_row(&other), "| all | | | mean 0.0100 | – | mean 0.0200 | – | |");
+        let none = table_2_1(&[row("ch2-clutter-door-t0", Some(0))]).unwrap();
+        assert_eq!(all_row(&none), "| all | | | – | – | – | – | |");
     }
 }

@@ -19,7 +19,10 @@ bodies = {}
 
 
 def report(frame_number, rbs):
-    print(json.dumps({"client": client, "frame": frame_number, "bodies": rbs}), flush=True)
+    # One write(2) for the whole line: the clients' own threads print to stdout too, and a
+    # print() may be split by theirs.
+    sys.stdout.flush()
+    os.write(1, (json.dumps({"client": client, "frame": frame_number, "bodies": rbs}) + "\n").encode())
     os._exit(0)
 
 
