@@ -151,7 +151,12 @@ impl Solo {
             Ok(plan
                 .pushes
                 .iter()
-                .map(|p| Segment { side: p.side, path: dense(&p.robot), start: p.robot[0], preemptive: false })
+                .map(|p| Segment {
+                    side: p.side,
+                    path: rrt_star::densify(&p.robot.iter().map(|r| [r[0], r[1]]).collect::<Vec<_>>(), 0.005),
+                    start: p.robot[0],
+                    preemptive: false,
+                })
                 .collect())
         };
         let segments = match self.p.planner {
@@ -167,18 +172,4 @@ impl Solo {
         }
         segments
     }
-}
-
-/// A robot path every ≤ 5 mm, as the tracker gets the thesis's cubics.
-fn dense(poses: &[Pose]) -> Vec<[f64; 2]> {
-    let mut out = vec![[poses[0][0], poses[0][1]]];
-    for w in poses.windows(2) {
-        let (a, b) = ([w[0][0], w[0][1]], [w[1][0], w[1][1]]);
-        let n = ((geo::dist(a, b) / 0.005).ceil() as usize).max(1);
-        out.extend((1..=n).map(|k| {
-            let t = k as f64 / n as f64;
-            [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
-        }));
-    }
-    out
 }
