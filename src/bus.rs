@@ -37,15 +37,29 @@ pub async fn client(opts: &BusOptions) -> Result<Session, Error> {
         true => vec![session::DEFAULT_ENDPOINT.to_string()],
         false => opts.endpoints.clone(),
     };
+    // Opened first (the usual case: the router is up); only a failure probes the
+    // router's port. A port that answers gets one more try (the router may have come up
+    // between the two); a second failure with the port up is a refusal.
     let mut said = false;
-    while tokio::time::Instant::now() < deadline && session::router_not_up(&endpoints).await {
-        if !said {
-            tracing::info!("waiting for the router at {endpoints:?}");
-            said = true;
+    let mut up_before = false;
+    loop {
+        let e = match session::open(config.clone()).await {
+            Ok(s) => return Ok(s),
+            Err(e) => e,
+        };
+        let up = !session::router_not_up(&endpoints).await;
+        if (up && up_before) || tokio::time::Instant::now() >= deadline {
+            return Err(e.into());
         }
-        tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+        up_before = up;
+        if !up {
+            if !said {
+                tracing::info!("waiting for the router at {endpoints:?}");
+                said = true;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+        }
     }
-    Ok(session::open(config).await?)
 }
 
 pub async fn router(opts: &BusOptions) -> Result<Session, Error> {
